@@ -1,0 +1,92 @@
+"""The global overhead map grid: its size and the world <-> pixel conversions.
+
+World frame: origin at the room centre, x along the room length, y along the room width, z up.
+Pixel frame: row i grows downwards (towards -y), column j grows to the right (towards +x).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import numpy as np
+
+# A world point: an array whose last axis is (x, y), or a single (x, y) pair.
+XY = np.ndarray | tuple[float, float]
+
+# Tolerance for float artefacts such as 0.94 * 96 = 90.23999999999999 before rounding up.
+_ROUND_EPS = 1e-9
+
+
+def round_up_to_even(value: float) -> int:
+    """Smallest even integer >= value (sizes must be even so the room centre lies on a pixel corner)."""
+    n = math.ceil(value - _ROUND_EPS)
+    return n + (n % 2)
+
+
+@dataclass(frozen=True)
+class MapGrid:
+    """One global overhead map grid covering the room plus sqrt(2) m of padding.
+
+    The padding lets a robot-centred 1 m x 1 m crop, rotated to any heading, stay inside the array.
+    """
+
+    room_length: float
+    room_width: float
+    pixels_per_metre: int = 96
+
+    @cached_property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) of the map arrays."""
+        ppm = self.pixels_per_metre
+        pad = math.sqrt(2) * ppm
+        return round_up_to_even(self.room_width * ppm + pad), round_up_to_even(self.room_length * ppm + pad)
+
+    def world_to_pixel(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
+        """Integer (i, j) indices of the cells holding the points xy (..., 2), clipped to the array.
+
+        A single pair gives numpy integer scalars.
+        """
+        xy = np.asarray(xy, dtype=np.float64)
+        rows, cols = self.shape
+        ppm = self.pixels_per_metre
+        i = np.floor(rows / 2 - xy[..., 1] * ppm).astype(np.intp)
+        j = np.floor(cols / 2 + xy[..., 0] * ppm).astype(np.intp)
+        # `[()]` turns 0-d results (single pair) into scalars and leaves arrays as they are.
+        return np.clip(i, 0, rows - 1)[()], np.clip(j, 0, cols - 1)[()]
+
+    def pixel_to_world(self, i: np.ndarray | int, j: np.ndarray | int) -> np.ndarray:
+        """World xy (..., 2) of the centres of cells (i, j)."""
+        rows, cols = self.shape
+        ppm = self.pixels_per_metre
+        x = (np.asarray(j, dtype=np.float64) + 0.5 - cols / 2) / ppm
+        y = (rows / 2 - (np.asarray(i, dtype=np.float64) + 0.5)) / ppm
+        return np.stack(np.broadcast_arrays(x, y), axis=-1)
+
+    def room_bounds(self, inset: float = 0.0) -> tuple[slice, slice]:
+        """(row slice, col slice) of the room shrunk by `inset` metres per side, centred in the grid."""
+        rows, cols = self.shape
+        ppm = self.pixels_per_metre
+        height = round_up_to_even((self.room_width - 2 * inset) * ppm)
+        width = round_up_to_even((self.room_length - 2 * inset) * ppm)
+        r0, c0 = (rows - height) // 2, (cols - width) // 2
+        return slice(r0, r0 + height), slice(c0, c0 + width)
+
+    @property
+    def room_slice(self) -> tuple[slice, slice]:
+        """Bounding box of the room itself (inset 0); everything free lies inside it."""
+        return self.room_bounds(0.0)
+
+    def room_mask(self, inset: float = 0.0) -> np.ndarray:
+        """Read-only bool (rows, cols) mask, True inside the room shrunk by `inset` metres per side."""
+        return _room_mask(self, float(inset))
+
+
+@lru_cache(maxsize=64)
+def _room_mask(grid: MapGrid, inset: float) -> np.ndarray:
+    """Cached mask; planners are rebuilt at every map update and should not pay for it again."""
+    mask = np.zeros(grid.shape, dtype=bool)
+    mask[grid.room_bounds(inset)] = True
+    mask.setflags(write=False)
+    return mask

@@ -1,0 +1,194 @@
+"""Configuration space and 8-connected shortest paths on one robot's occupancy map.
+
+A `PathPlanner` is rebuilt at every map update, so construction only does two small dilations;
+the nearest-free-cell transform and the per-source distance images are computed on first use
+and cached for the planner's lifetime.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from itertools import pairwise
+
+import cv2
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from skimage.draw import line
+from skimage.graph import MCP_Geometric
+from skimage.measure import approximate_polygon
+from skimage.morphology import disk
+
+from .grid import XY, MapGrid
+
+# Douglas-Peucker tolerance in pixels for simplifying the dense pixel path.
+SIMPLIFY_TOLERANCE_PX = 1.0
+
+
+class NoFreeSpaceError(RuntimeError):
+    """The configuration space has no free cell, so nothing can be snapped or planned."""
+
+
+@lru_cache(maxsize=16)
+def disk_kernel(radius_px: int) -> np.ndarray:
+    """Euclidean disk structuring element (skimage's `disk`) as a read-only uint8 array for cv2."""
+    kernel = disk(radius_px).astype(np.uint8)
+    kernel.setflags(write=False)
+    return kernel
+
+
+def dilate(occupancy: np.ndarray, radius_px: int) -> np.ndarray:
+    """Bool mask of the cells within `radius_px` (Euclidean disk) of an occupied cell."""
+    return cv2.dilate(occupancy, disk_kernel(radius_px)).astype(bool)
+
+
+def segment_is_free(free: np.ndarray, start: tuple[int, int], end: tuple[int, int]) -> bool:
+    """Whether every cell of the Bresenham lines between pixels `start` and `end` is free.
+
+    Bresenham picks different cells at ties depending on the direction, so both directions are
+    checked: a segment judged free then stays free whichever way it is rasterised later.
+    """
+    r0, c0, r1, c1 = int(start[0]), int(start[1]), int(end[0]), int(end[1])
+    forward, backward = line(r0, c0, r1, c1), line(r1, c1, r0, c0)
+    return bool(free[forward].all() and free[backward].all())
+
+
+def drop_redundant_vertices(vertices: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Greedily drop polyline vertices (K, 2 pixel indices) whose neighbours see each other in `free`.
+
+    Walks from the target end: a vertex is kept only when the line from the last kept vertex to
+    the vertex after it crosses a non-free cell. Returns the kept vertices in source -> target order.
+    """
+    reverse = vertices[::-1]
+    kept = [reverse[0]]
+    for k in range(1, len(reverse) - 1):
+        if not segment_is_free(free, kept[-1], reverse[k + 1]):
+            kept.append(reverse[k])
+    kept.append(reverse[-1])
+    return np.array(kept[::-1])
+
+
+def simplify_pixel_path(dense: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Douglas-Peucker simplification of a dense 8-connected path, keeping every segment free.
+
+    Douglas-Peucker may cut a corner by up to the tolerance and so clip a blocked cell; such a
+    segment is replaced by the dense sub-path it stands for, which is free cell by cell.
+    """
+    if len(dense) < 3:
+        return dense
+    simplified = approximate_polygon(dense, SIMPLIFY_TOLERANCE_PX)
+    # The simplified vertices are a subsequence of the (self-avoiding) dense path: recover their indices.
+    cols = free.shape[1]
+    dense_lin = dense[:, 0] * cols + dense[:, 1]
+    kept_idx = np.flatnonzero(np.isin(dense_lin, simplified[:, 0] * cols + simplified[:, 1]))
+    pieces = [dense[kept_idx[:1]]]
+    for a, b in pairwise(kept_idx):
+        if segment_is_free(free, dense[a], dense[b]):
+            pieces.append(dense[b : b + 1])
+        else:
+            pieces.append(dense[a + 1 : b + 1])
+    return drop_redundant_vertices(np.concatenate(pieces), free)
+
+
+class PathPlanner:
+    """Configuration spaces, nearest-free snapping, distance images and shortest paths for one map.
+
+    Args:
+        grid: the global map grid.
+        occupancy: (rows, cols) uint8/bool, 1 where an obstacle was observed; unobserved cells count as free.
+        robot_radius: metres; obstacles are inflated by floor(radius * ppm) pixels.
+        half_width: metres; the room is shrunk by it and the thin c-space inflates obstacles by
+            ceil(half_width * ppm) pixels.
+    """
+
+    def __init__(self, grid: MapGrid, occupancy: np.ndarray, robot_radius: float, half_width: float = 0.03):
+        if occupancy.shape != grid.shape:
+            raise ValueError(f"occupancy shape {occupancy.shape} does not match the grid shape {grid.shape}")
+        self.grid = grid
+        ppm = grid.pixels_per_metre
+        occ = np.ascontiguousarray(occupancy, dtype=np.uint8)
+        room = grid.room_mask(half_width)
+        self._free = room & ~dilate(occ, math.floor(robot_radius * ppm))
+        # Unlike the reference, the thin c-space keeps the room mask, so the shortcut never leaves the room.
+        self._thin_free = room & ~dilate(occ, math.ceil(half_width * ppm))
+        self._free.setflags(write=False)
+        self._thin_free.setflags(write=False)
+        self._region = grid.room_slice
+        self._nearest: np.ndarray | None = None
+        self._cache: dict[tuple[int, int], tuple[np.ndarray, MCP_Geometric]] = {}
+
+    @property
+    def free(self) -> np.ndarray:
+        """Read-only bool c-space, True where the robot centre may be."""
+        return self._free
+
+    @property
+    def thin_free(self) -> np.ndarray:
+        """Read-only bool thin c-space (obstacles inflated by the half width), for the straight shortcut."""
+        return self._thin_free
+
+    def snap(self, xy: XY) -> tuple[int, int]:
+        """Pixel (i, j) of the free c-space cell nearest to the cell holding xy."""
+        if self._nearest is None:
+            if not self._free.any():
+                raise NoFreeSpaceError("the configuration space has no free cell")
+            # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
+            self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
+        i, j = self.grid.world_to_pixel(xy)
+        return int(self._nearest[0, i, j]), int(self._nearest[1, i, j])
+
+    def distance_image(self, source_xy: XY) -> np.ndarray:
+        """Read-only float32 (rows, cols) shortest-path distances in metres from the snapped source.
+
+        Non-free and unreachable cells are inf. Cached per snapped source cell.
+        """
+        return self._search(self.snap(source_xy))[0]
+
+    def distance(self, source_xy: XY, target_xy: XY) -> float:
+        """Shortest-path distance in metres between the snapped source and target; inf if unreachable."""
+        return float(self.distance_image(source_xy)[self.snap(target_xy)])
+
+    def shortest_path(self, source_xy: XY, target_xy: XY) -> np.ndarray:
+        """World waypoints (K >= 2, 2) from exactly source_xy to exactly target_xy.
+
+        A straight segment when its pixels are free in the thin c-space, otherwise the simplified
+        8-connected shortest path between the snapped ends; [source, target] when none exists.
+        """
+        source = np.asarray(source_xy, dtype=np.float64)
+        target = np.asarray(target_xy, dtype=np.float64)
+        straight = np.stack([source, target])
+        if segment_is_free(self._thin_free, self.grid.world_to_pixel(source), self.grid.world_to_pixel(target)):
+            return straight
+        pixels = self._pixel_path(self.snap(source), self.snap(target))
+        if pixels is None or len(pixels) < 2:
+            return straight
+        path = self.grid.pixel_to_world(pixels[:, 0], pixels[:, 1])
+        path[0], path[-1] = source, target
+        return path
+
+    def _pixel_path(self, source: tuple[int, int], target: tuple[int, int]) -> np.ndarray | None:
+        """Simplified pixel waypoints (K, 2) from source to target cell, or None when unreachable."""
+        distances, mcp = self._search(source)
+        if not np.isfinite(distances[target]):
+            return None
+        offset = np.array([self._region[0].start, self._region[1].start])
+        dense = np.asarray(mcp.traceback(tuple(np.subtract(target, offset))), dtype=np.intp) + offset
+        return simplify_pixel_path(dense, self._free)
+
+    def _search(self, source: tuple[int, int]) -> tuple[np.ndarray, MCP_Geometric]:
+        """Distance image and solved MCP for a free source cell, computed once per planner."""
+        cached = self._cache.get(source)
+        if cached is not None:
+            return cached
+        region = self._region
+        # With unit costs, MCP_Geometric's edge cost (length * mean of the two end costs) is exactly the
+        # edge length (1 or sqrt 2 px); inf costs make blocked cells impassable. Only the room region can be
+        # free, and searching it alone is about twice as fast as the padded grid.
+        costs = np.where(self._free[region], 1.0, np.inf)
+        mcp = MCP_Geometric(costs, fully_connected=True)
+        cumulative, _ = mcp.find_costs([(source[0] - region[0].start, source[1] - region[1].start)])
+        distances = np.full(self.grid.shape, np.inf, dtype=np.float32)
+        distances[region] = cumulative / self.grid.pixels_per_metre
+        distances.setflags(write=False)
+        self._cache[source] = (distances, mcp)
+        return distances, mcp
