@@ -1,0 +1,48 @@
+"""The exception hierarchy of sim_env.
+
+Every error a user can trigger is a subclass of :class:`SimEnvError` and of the builtin type a caller would expect
+(``ValueError`` or ``TypeError``), so ``except ValueError`` keeps working while ``except SimEnvError`` catches
+everything raised on purpose by this package.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class SimEnvError(Exception):
+    """Base class of every error raised on purpose by sim_env."""
+
+
+class UnknownNameError(SimEnvError, ValueError):
+    """A name (layout, robot type, task, experiment, config key, ...) that is not registered."""
+
+    def __init__(self, kind: str, name: object, valid: Iterable[str]):
+        self.kind = kind
+        self.name = name
+        self.valid = sorted(valid)
+        super().__init__(f"unknown {kind} {name!r}; valid {kind}s are: {', '.join(self.valid)}")
+
+
+class InvalidConfigError(SimEnvError, ValueError):
+    """A configuration value that is out of range or inconsistent."""
+
+
+class InvalidActionError(SimEnvError, ValueError):
+    """An action that is out of range, for an unknown agent, or given at the wrong time."""
+
+
+class ActionTypeError(SimEnvError, TypeError):
+    """An action of the wrong Python type (floats, strings, arrays of the wrong shape, ...)."""
+
+
+class EpisodeOverError(SimEnvError, ValueError):
+    """``step`` was called after the episode ended; call ``reset`` first."""
+
+
+class PlacementError(SimEnvError, RuntimeError):
+    """Random placement of robots or objects failed after the bounded number of retries."""
+
+
+class DependencyNotInstalled(SimEnvError, ImportError):
+    """An optional dependency is needed for the requested feature."""

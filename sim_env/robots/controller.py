@@ -1,0 +1,136 @@
+"""The waypoint-following motion primitive (reference §3.2 to §3.4), stepped once per physics tick.
+
+It runs thousands of times per decision, so it works on plain floats and calls PyBullet as little as it can.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+DRIVE_STEP = 0.005  # the 5 mm lead that makes the constraint drive about 1 mm per tick
+TURN_STEP = math.radians(15.0)  # the 15 degree lead that makes it turn about 3 degrees per tick
+WAYPOINT_TOLERANCE = 0.005
+MOVED_THRESHOLD = 0.0005
+TURNED_THRESHOLD = math.radians(1.0)
+MAX_TURN_STREAK = 100
+COLLISION_GATE = 0.005
+MAX_ACTION_TICKS = 3200
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap to [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class EndReason(str, Enum):
+    """Why a move ended."""
+
+    REACHED = "reached"
+    OBSTACLE_COLLISION = "obstacle_collision"
+    ROBOT_COLLISION = "robot_collision"
+    TICK_LIMIT = "tick_limit"
+
+
+@dataclass
+class Plan:
+    """A planned move: waypoints with headings, the selected (end-effector) point and the standoff."""
+
+    waypoints: np.ndarray  # (K, 2) robot positions, waypoints[0] = start
+    headings: np.ndarray  # (K,)
+    target: tuple[float, float]  # the end-effector target (selected point, or the locked object's centre)
+    standoff: float
+
+
+def plan_waypoints(path: np.ndarray, heading: float, standoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """Turn an end-effector path into robot waypoints and headings (reference §3.2 steps 4 to 7).
+
+    The last point is pulled back by the standoff so the end effector, not the robot origin, reaches the target;
+    if that would make the robot reverse over its last segment, it stops at the pulled-back point and turns there.
+    """
+    wps = np.array(path, dtype=float)
+    seg = np.diff(wps, axis=0)
+    headings = np.empty(len(wps))
+    headings[0] = heading
+    headings[1:] = np.arctan2(seg[:, 1], seg[:, 0])
+    last_len = float(np.hypot(*seg[-1]))
+    last_dir = np.array([math.cos(headings[-1]), math.sin(headings[-1])])
+    wps[-1] = wps[-2] + (last_len - standoff) * last_dir
+    if len(wps) > 2 and last_len < standoff:
+        wps[-2] = wps[-1]
+        d = wps[-2] - wps[-3]
+        headings[-2] = math.atan2(d[1], d[0])
+    return wps, headings
+
+
+class MotionController:
+    """Drives one robot body along a plan, detecting arrival, stalls, collisions and the tick limit."""
+
+    def __init__(self, body, collision_check):
+        self.body = body
+        self._collision_check = collision_check  # () -> (obstacle: bool, robot: bool)
+        self.plan: Plan | None = None
+
+    def start(self, plan: Plan) -> None:
+        self.plan = plan
+        self.index = 1
+        self.ticks = 0
+        self.turn_streak = 0
+        self.prev: tuple[float, float, float] | None = None
+        x, y, _ = self.body.pose()
+        self.start_xy = (x, y)
+
+    def tick(self) -> EndReason | None:
+        """Advance one physics tick; returns why the move ended, or None while it goes on."""
+        plan = self.plan
+        self.ticks += 1
+        x, y, h = self.body.pose()
+        prev = self.prev
+        self.prev = (x, y, h)
+        if prev is not None:
+            driving = math.hypot(x - prev[0], y - prev[1]) > MOVED_THRESHOLD
+            turning = abs(wrap_angle(h - prev[2])) > TURNED_THRESHOLD
+            self.turn_streak = self.turn_streak + 1 if turning else 0
+            not_moving = (not driving and not turning) or self.turn_streak > MAX_TURN_STREAK
+            # Contacts in the first 5 mm are ignored so a robot can turn away from a wall it starts against.
+            if not_moving or math.hypot(x - self.start_xy[0], y - self.start_xy[1]) > COLLISION_GATE:
+                obstacle, robot = self._collision_check()
+                if robot:
+                    return EndReason.ROBOT_COLLISION
+                if obstacle:
+                    return EndReason.OBSTACLE_COLLISION
+            if self.ticks > MAX_ACTION_TICKS:
+                return EndReason.TICK_LIMIT
+            if not_moving:
+                # A stalled robot counts its waypoint as reached, even when blocked (reference §3.3).
+                self.index += 1
+                if self.index >= len(plan.waypoints):
+                    return EndReason.REACHED
+        self._command(x, y, h)
+        return None
+
+    def _command(self, x: float, y: float, h: float) -> None:
+        plan = self.plan
+        wx, wy = plan.waypoints[self.index]
+        err = wrap_angle(plan.headings[self.index] - h)
+        if abs(err) > TURN_STEP:
+            self.body.drive_to(x, y, h + math.copysign(TURN_STEP, err))
+            return
+        dist = math.hypot(wx - x, wy - y)
+        if dist < WAYPOINT_TOLERANCE:
+            self.body.drive_to(wx, wy, plan.headings[self.index])
+            return
+        tx, ty = plan.target
+        forward = math.hypot(tx - x, ty - y) - plan.standoff >= 0
+        bearing = math.atan2(wy - y, wx - x)
+        heading = bearing if forward else wrap_angle(bearing + math.pi)
+        step = DRIVE_STEP / dist
+        self.body.drive_to(x + (wx - x) * step, y + (wy - y) * step, heading)
+
+    def distance_to_final(self) -> float:
+        x, y, _ = self.body.pose()
+        fx, fy = self.plan.waypoints[-1]
+        return math.hypot(fx - x, fy - y)

@@ -1,0 +1,167 @@
+"""One robot agent in the simulation: its bodies, its current macro-action and what it earned since deciding."""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim_env.robots.body import RobotBody
+from sim_env.robots.controller import EndReason, MotionController, Plan, plan_waypoints
+from sim_env.tasks.rewards import RewardAccumulator, collision_penalty
+
+if TYPE_CHECKING:
+    from sim_env.core import Simulation
+    from sim_env.robots.types import RobotType
+
+MAP_CAPTURE_PERIOD = 200  # ticks between map updates during an action (reference §3.3)
+
+
+class RobotState(str, Enum):
+    IDLE = "idle"
+    MOVING = "moving"
+    MANIPULATING = "manipulating"
+
+
+class Robot:
+    """A robot of a registered type, driven through macro-actions by the simulation."""
+
+    def __init__(self, sim: Simulation, index: int, name: str, group: int, rtype: RobotType,
+                 xy: tuple[float, float], heading: float):  # fmt: skip
+        self.sim = sim
+        self.index = index
+        self.name = name
+        self.group = group
+        self.type = rtype
+        self.spec = rtype.spec
+        self.body = RobotBody(sim.world, rtype.spec, xy, heading)
+        self.controller = MotionController(self.body, self._check_collisions)
+        self.state = RobotState.IDLE
+        self.channel = 0
+        self.plan: Plan | None = None
+        self.locked_object: int | None = None
+        self.carried_object: int | None = None
+        self.carried_constraint: int | None = None
+        self.carry_reference_xy: tuple[float, float] | None = None
+        self.thrown_object: int | None = None
+        self.thrown_start_xy: tuple[float, float] | None = None
+        self.manipulation_ticks = 0
+        self.action_ticks = 0
+        self.ticks_since_decision = 0
+        self.objects_this_action = 0
+        self.rewards = RewardAccumulator()
+        self.intention = np.full((0, 2), np.nan, dtype=np.float32)
+        self.travelled: list[tuple[float, float]] = []
+        self.stats = {"objects": 0, "obstacle_collisions": 0, "robot_collisions": 0, "reward": 0.0}
+
+    # -- bodies ----------------------------------------------------------------------------------------------
+    @property
+    def collision_bodies(self) -> tuple[int, ...]:
+        bodies = self.body.bodies
+        if self.carried_object is not None:
+            bodies = (*bodies, self.sim.objects.ids[self.carried_object])
+        return bodies
+
+    @property
+    def carrying(self) -> bool:
+        return self.carried_object is not None
+
+    def pose(self) -> tuple[float, float, float]:
+        return self.body.pose()
+
+    def _check_collisions(self) -> tuple[bool, bool]:
+        return self.sim.classify_contacts(self)
+
+    # -- macro-actions ---------------------------------------------------------------------------------------
+    def begin(self, channel: int, row: int, col: int) -> None:
+        """Plan the move for a selected action-map pixel and start executing it."""
+        sim = self.sim
+        x, y, h = self.pose()
+        ppm = sim.grid.pixels_per_metre
+        half = sim.config.action_map_size / 2
+        dx = ((col + 0.5) - half) / ppm  # right of the robot
+        dy = (half - (row + 0.5)) / ppm  # ahead of the robot
+        dist = math.hypot(dx, dy)
+        bearing = h + math.atan2(-dx, dy)
+        target = (x + dist * math.cos(bearing), y + dist * math.sin(bearing))
+        self.channel = channel
+        self.locked_object = None
+        if channel == 1 and self.type.locks_onto_objects(self):
+            self.locked_object = sim.object_at(target, (target[0] - x, target[1] - y))
+            if self.locked_object is not None:
+                target = tuple(sim.objects.poses([self.locked_object])[0, :2])
+        path = sim.planner_for(self).shortest_path((x, y), target)
+        waypoints, headings = plan_waypoints(path, h, self.spec.standoff)
+        self.plan = Plan(waypoints, headings, (float(target[0]), float(target[1])), self.spec.standoff)
+        # The broadcast intention: where the robot will drive, ending at the selected point (not its stop pose).
+        self.intention = np.vstack([waypoints[:-1], np.asarray(target)[None]]).astype(np.float32)
+        self.intention[0] = (x, y)
+        self.travelled = [(x, y)]
+        self.controller.start(self.plan)
+        self.state = RobotState.MOVING
+        self.action_ticks = 0
+        self.objects_this_action = 0
+
+    def tick(self) -> None:
+        """One control step after a physics tick."""
+        self.action_ticks += 1
+        self.ticks_since_decision += 1
+        if self.action_ticks % MAP_CAPTURE_PERIOD == 0:
+            self.sim.on_periodic_capture(self)
+        if self.state is RobotState.MOVING:
+            index_before = self.controller.index
+            reason = self.controller.tick()
+            if self.controller.index != index_before:
+                self.travelled.append(tuple(self.plan.waypoints[index_before]))
+            if reason is not None:
+                self._end_move(reason)
+        elif self.state is RobotState.MANIPULATING:
+            self.manipulation_ticks -= 1
+            if self.manipulation_ticks <= 0:
+                self.type.on_manipulation_done(self, self.sim)
+                self.state = RobotState.IDLE
+
+    def _end_move(self, reason: EndReason) -> None:
+        weights = self.sim.config.rewards
+        if reason in (EndReason.OBSTACLE_COLLISION, EndReason.ROBOT_COLLISION):
+            term = reason.value
+            self.rewards.add(term, collision_penalty(term, weights))
+            self.stats[term + "s"] += 1
+            self.sim.team_stats[term + "s"] += 1
+            self.state = RobotState.IDLE
+            return
+        wait = 0
+        if reason is EndReason.REACHED:
+            wait = self.type.on_reached(self, self.sim)
+        if wait > 0:
+            self.manipulation_ticks = wait
+            self.state = RobotState.MANIPULATING
+        else:
+            self.state = RobotState.IDLE
+
+    def stop(self) -> None:
+        """End whatever the robot is doing (episode end); a throw in flight is settled first."""
+        if self.state is RobotState.MANIPULATING:
+            self.type.on_manipulation_done(self, self.sim)
+        self.state = RobotState.IDLE
+
+    def within_reach(self, tolerance: float = 0.005) -> bool:
+        return self.controller.distance_to_final() < tolerance
+
+    def object_in_grasp(self, k: int) -> bool:
+        """Whether object ``k`` lies where the end effector can take it (ahead of the base, centred)."""
+        x, y, h = self.pose()
+        ox, oy = self.sim.objects.poses([k])[0, :2]
+        fwd = (ox - x) * math.cos(h) + (oy - y) * math.sin(h)
+        lat = -(ox - x) * math.sin(h) + (oy - y) * math.cos(h)
+        eel = self.spec.end_effector_location
+        return abs(lat) <= GRASP_LATERAL and eel - GRASP_BEHIND <= fwd <= eel + GRASP_AHEAD
+
+
+# The reach of the reference's end-effector ray (from the front face, one object length ahead), expressed as where
+# an object centre may lie; it no longer depends on where on the object the selected pixel was (DESIGN §6).
+GRASP_LATERAL = 0.022
+GRASP_BEHIND = 0.022
+GRASP_AHEAD = 0.066

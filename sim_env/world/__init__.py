@@ -1,0 +1,1 @@
+"""The physics world: PyBullet client, bodies and named queries."""

@@ -1,0 +1,58 @@
+"""The objects (4.4 cm cubes): their bodies and whether each is available, held by a robot, or removed."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+import pybullet as p
+
+from sim_env.world.physics import REMOVED_POSITION, World
+
+
+class ObjectStatus(IntEnum):
+    AVAILABLE = 0
+    HELD = 1  # lifted, thrown (in flight) or otherwise in a robot's hands
+    REMOVED = 2
+
+
+class ObjectSet:
+    """Object bodies in creation order and their status."""
+
+    def __init__(self, world: World, ids: list[int]):
+        self.world = world
+        self.ids = list(ids)
+        self.status = np.zeros(len(ids), dtype=np.int8)
+        self.body_index = {b: k for k, b in enumerate(self.ids)}
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def available(self) -> np.ndarray:
+        return np.flatnonzero(self.status == ObjectStatus.AVAILABLE)
+
+    @property
+    def num_removed(self) -> int:
+        return int(np.count_nonzero(self.status == ObjectStatus.REMOVED))
+
+    def poses(self, indices: np.ndarray | None = None) -> np.ndarray:
+        """(n, 4) array of x, y, z, yaw."""
+        cid = self.world.client
+        idx = range(len(self.ids)) if indices is None else indices
+        out = np.empty((len(idx), 4))
+        for row, k in enumerate(idx):
+            pos, orn = p.getBasePositionAndOrientation(self.ids[k], physicsClientId=cid)
+            out[row, :3] = pos
+            x, y, z, w = orn
+            out[row, 3] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        return out
+
+    def remove(self, k: int) -> None:
+        self.status[k] = ObjectStatus.REMOVED
+        self.world.teleport(self.ids[k], REMOVED_POSITION)
+
+    def hold(self, k: int) -> None:
+        self.status[k] = ObjectStatus.HELD
+
+    def release(self, k: int) -> None:
+        self.status[k] = ObjectStatus.AVAILABLE
