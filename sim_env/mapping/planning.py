@@ -8,6 +8,7 @@ and cached for the planner's lifetime.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from functools import lru_cache
 from itertools import pairwise
 
@@ -19,13 +20,17 @@ from skimage.graph import MCP_Geometric
 from skimage.measure import approximate_polygon
 from skimage.morphology import disk
 
+from sim_env.errors import SimEnvError
+
 from .grid import XY, MapGrid
 
 # Douglas-Peucker tolerance in pixels for simplifying the dense pixel path.
 SIMPLIFY_TOLERANCE_PX = 1.0
+# Distance images kept per planner (each is rows x cols float32).
+SEARCH_CACHE_SIZE = 8
 
 
-class NoFreeSpaceError(RuntimeError):
+class NoFreeSpaceError(SimEnvError, RuntimeError):
     """The configuration space has no free cell, so nothing can be snapped or planned."""
 
 
@@ -115,7 +120,9 @@ class PathPlanner:
         self._thin_free.setflags(write=False)
         self._region = grid.room_slice
         self._nearest: np.ndarray | None = None
-        self._cache: dict[tuple[int, int], tuple[np.ndarray, MCP_Geometric]] = {}
+        # Bounded LRU: a long episode asks for thousands of distinct sources (one per decision); frequently used
+        # sources such as the receptacle stay, the rest are evicted so memory stays flat.
+        self._cache: OrderedDict[tuple[int, int], tuple[np.ndarray, MCP_Geometric]] = OrderedDict()
 
     @property
     def free(self) -> np.ndarray:
@@ -179,6 +186,7 @@ class PathPlanner:
         """Distance image and solved MCP for a free source cell, computed once per planner."""
         cached = self._cache.get(source)
         if cached is not None:
+            self._cache.move_to_end(source)
             return cached
         region = self._region
         # With unit costs, MCP_Geometric's edge cost (length * mean of the two end costs) is exactly the
@@ -191,4 +199,6 @@ class PathPlanner:
         distances[region] = cumulative / self.grid.pixels_per_metre
         distances.setflags(write=False)
         self._cache[source] = (distances, mcp)
+        if len(self._cache) > SEARCH_CACHE_SIZE:
+            self._cache.popitem(last=False)
         return distances, mcp

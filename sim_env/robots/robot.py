@@ -142,9 +142,7 @@ class Robot:
             self.state = RobotState.IDLE
 
     def stop(self) -> None:
-        """End whatever the robot is doing (episode end); a throw in flight is settled first."""
-        if self.state is RobotState.MANIPULATING:
-            self.type.on_manipulation_done(self, self.sim)
+        """End whatever the robot is doing (episode end); a throw still in flight earns nothing."""
         self.state = RobotState.IDLE
 
     def within_reach(self, tolerance: float = 0.005) -> bool:

@@ -1,0 +1,98 @@
+"""sim_env: a PettingZoo ParallelEnv of multi-robot mobile manipulation with asynchronous macro-actions.
+
+>>> import sim_env
+>>> env = sim_env.parallel_env(team="lifting_4", layout="small_empty")
+>>> observations, infos = env.reset(seed=0)
+
+It depends on numpy, OpenCV, PyBullet, Gymnasium and PettingZoo only (never on torch).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from sim_env.config import INTENTIONS, TASKS, EnvConfig, make_config
+from sim_env.errors import (
+    ActionTypeError,
+    EpisodeOverError,
+    InvalidActionError,
+    InvalidConfigError,
+    PlacementError,
+    SimEnvError,
+    UnknownNameError,
+)
+from sim_env.experiments import available_experiments, experiment_names, experiment_settings
+from sim_env.layouts import LAYOUTS
+from sim_env.pettingzoo_env import SpatialIntentionParallelEnv
+from sim_env.robots.types import ROBOT_TYPES
+
+__version__ = "0.1.0"
+
+
+def parallel_env(experiment: str | None = None, *, render_mode: str | None = None, **kwargs: Any):
+    """Create the ParallelEnv from keywords (``team``, ``layout``, ``task``, ...) or a paper experiment name.
+
+    Keywords given with an experiment name override its settings.
+    """
+    settings: dict[str, Any] = {}
+    if experiment is not None:
+        settings = experiment_settings(experiment)
+        variant = settings.pop("variant")
+        if experiment not in available_experiments():
+            raise InvalidConfigError(
+                f"experiment {experiment!r} uses the {variant!r} observation variant, which this version does not "
+                f"implement yet; available now: {', '.join(available_experiments())}"
+            )
+    settings.update(kwargs)
+    return SpatialIntentionParallelEnv(make_config(**settings), render_mode=render_mode)
+
+
+def env(experiment: str | None = None, **kwargs: Any):
+    """The AEC view of :func:`parallel_env` (``parallel_to_aec``), for AEC-only tools."""
+    return parallel_to_aec(parallel_env(experiment, **kwargs))
+
+
+def _foraging(**kwargs: Any):
+    kwargs.setdefault("task", "foraging")
+    return parallel_env(**kwargs)
+
+
+def _rescue(**kwargs: Any):
+    kwargs.setdefault("task", "rescue")
+    kwargs.setdefault("team", "rescue_4")
+    return parallel_env(**kwargs)
+
+
+def _register() -> None:
+    import pettingzoo
+
+    for env_id, entry in (("sim_env/Foraging-v0", _foraging), ("sim_env/Rescue-v0", _rescue)):
+        if env_id not in pettingzoo.parallel_registry:
+            pettingzoo.register("parallel", env_id, entry_point=entry)
+
+
+_register()
+
+__all__ = [
+    "INTENTIONS",
+    "LAYOUTS",
+    "ROBOT_TYPES",
+    "TASKS",
+    "ActionTypeError",
+    "EnvConfig",
+    "EpisodeOverError",
+    "InvalidActionError",
+    "InvalidConfigError",
+    "PlacementError",
+    "SimEnvError",
+    "SpatialIntentionParallelEnv",
+    "UnknownNameError",
+    "__version__",
+    "available_experiments",
+    "env",
+    "experiment_names",
+    "experiment_settings",
+    "parallel_env",
+]

@@ -1,0 +1,145 @@
+"""Frozen, validated configuration of one environment; unknown keys and impossible teams are errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from sim_env.errors import InvalidConfigError, UnknownNameError
+from sim_env.layouts import LAYOUTS
+from sim_env.robots.types import ROBOT_TYPES
+from sim_env.tasks.rewards import RewardWeights
+
+TASKS = ("foraging", "rescue")
+INTENTIONS = ("none",)
+MAX_GROUPS = 4
+MAX_ROBOTS_PER_GROUP = 8
+
+TeamSpec = str | Mapping[str, int] | Sequence[tuple[str, int]]
+
+
+def parse_team(team: TeamSpec) -> tuple[tuple[str, int], ...]:
+    """Normalise ``"lifting_2_pushing_2"``, ``{"lifting": 2, "pushing": 2}`` or pairs into ((type, count), ...)."""
+    if isinstance(team, str):
+        parts = team.split("_")
+        if len(parts) % 2:
+            raise InvalidConfigError(f"team {team!r} must alternate robot types and counts, e.g. 'lifting_2_pushing_2'")
+        pairs = []
+        for name, count in zip(parts[::2], parts[1::2], strict=True):
+            if not count.isdigit():
+                raise InvalidConfigError(f"team {team!r}: count {count!r} for {name!r} is not a positive integer")
+            pairs.append((name, int(count)))
+    elif isinstance(team, Mapping):
+        pairs = list(team.items())
+    elif isinstance(team, Sequence):
+        pairs = [tuple(t) for t in team]
+    else:
+        raise TypeError(f"team must be a string, a mapping or a sequence of (type, count) pairs, not {type(team)!r}")
+    if not pairs:
+        raise InvalidConfigError("team must contain at least one robot group")
+    if len(pairs) > MAX_GROUPS:
+        raise InvalidConfigError(f"team {team!r} has {len(pairs)} groups; at most {MAX_GROUPS} are supported")
+    seen = set()
+    for name, count in pairs:
+        ROBOT_TYPES[name]  # raises UnknownNameError listing the types
+        if name in seen:
+            raise InvalidConfigError(f"team {team!r} lists robot type {name!r} twice; give each type one count")
+        seen.add(name)
+        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_ROBOTS_PER_GROUP:
+            raise InvalidConfigError(
+                f"team {team!r}: count {count!r} for {name!r} must be an integer in 1..{MAX_ROBOTS_PER_GROUP}"
+            )
+    return tuple((str(n), int(c)) for n, c in pairs)
+
+
+def team_name(team: tuple[tuple[str, int], ...]) -> str:
+    return "_".join(f"{n}_{c}" for n, c in team)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an environment instance.
+
+    Attributes:
+        team: robot groups in order, e.g. (("lifting", 2), ("throwing", 2)); the order fixes agent order and the
+            group values painted into the overhead map.
+        layout: one of the six room layouts.
+        task: ``foraging`` (objects into the top-right receptacle) or ``rescue`` (no receptacle).
+        intention: how other agents' intended paths enter the observation; ``none`` until intention maps land.
+        partial_observations: build each agent's map from its own camera (not implemented yet: ground truth).
+        inactivity_cutoff_per_robot: decisions per robot without any object removed before the episode truncates.
+        max_cycles: optional hard limit on env steps (decision events), as a truncation.
+        rewards: weights of the named reward terms.
+    """
+
+    team: tuple[tuple[str, int], ...] = (("lifting", 4),)
+    layout: str = "small_empty"
+    task: str = "foraging"
+    intention: str = "none"
+    partial_observations: bool = False
+    inactivity_cutoff_per_robot: int = 100
+    max_cycles: int | None = None
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+    pixels_per_metre: int = 96
+    action_map_size: int = 96
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "team", parse_team(self.team))
+        LAYOUTS[self.layout]
+        if self.task not in TASKS:
+            raise UnknownNameError("task", self.task, TASKS)
+        if self.intention not in INTENTIONS:
+            raise UnknownNameError("intention", self.intention, INTENTIONS)
+        if not isinstance(self.partial_observations, bool):
+            raise TypeError(f"partial_observations must be a bool, not {self.partial_observations!r}")
+        if self.partial_observations:
+            raise InvalidConfigError(
+                "partial_observations=True (camera mapping) is not implemented yet; use partial_observations=False"
+            )
+        rescue = [n == "rescue" for n, _ in self.team]
+        if self.task == "rescue" and not all(rescue):
+            raise InvalidConfigError(f"the rescue task needs a team of rescue robots only, got {team_name(self.team)}")
+        if self.task == "foraging" and any(rescue):
+            raise InvalidConfigError("rescue robots only do the rescue task; use task='rescue' with a rescue team")
+        _check_int("inactivity_cutoff_per_robot", self.inactivity_cutoff_per_robot, 1)
+        if self.max_cycles is not None:
+            _check_int("max_cycles", self.max_cycles, 1)
+        if not isinstance(self.rewards, RewardWeights):
+            object.__setattr__(self, "rewards", make_reward_weights(self.rewards))
+
+    @property
+    def num_robots(self) -> int:
+        return sum(c for _, c in self.team)
+
+    @property
+    def team_name(self) -> str:
+        return team_name(self.team)
+
+
+def _check_int(name: str, value: object, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise InvalidConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def make_reward_weights(values: Mapping[str, float]) -> RewardWeights:
+    if not isinstance(values, Mapping):
+        raise TypeError(f"rewards must be a RewardWeights or a mapping of term -> weight, not {type(values)!r}")
+    valid = [f.name for f in dataclasses.fields(RewardWeights)]
+    for key in values:
+        if key not in valid:
+            raise UnknownNameError("reward term", key, valid)
+    return RewardWeights(**{k: float(v) for k, v in values.items()})
+
+
+def make_config(**kwargs) -> EnvConfig:
+    """Build an :class:`EnvConfig`, rejecting unknown keys with the list of valid ones."""
+    valid = [f.name for f in dataclasses.fields(EnvConfig)]
+    for key in kwargs:
+        if key not in valid:
+            raise UnknownNameError("keyword argument", key, valid)
+    return EnvConfig(**kwargs)
+
+
+EXPERIMENT_PATTERN = re.compile(r"^(?P<team>[a-z_0-9]+)-(?P<layout>[a-z_]+)-(?P<variant>[a-z_]+)$")

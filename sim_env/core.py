@@ -1,0 +1,315 @@
+"""The event-driven simulator: apply one decision, tick physics until some robot needs a new action.
+
+At most one robot is ready at a time (reference §4): robots that finish in the same tick queue up and decide one
+after another in zero-tick steps, so each decision sees the others' current intentions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sim_env.config import EnvConfig
+from sim_env.errors import PlacementError
+from sim_env.layouts import LAYOUTS, LayoutGeometry, in_receptacle
+from sim_env.mapping.grid import MapGrid
+from sim_env.mapping.planning import PathPlanner
+from sim_env.mapping.raster import rasterize_obstacles
+from sim_env.robots.robot import Robot, RobotState
+from sim_env.robots.spec import HALF_WIDTH, OBJECT_HALF
+from sim_env.robots.types import ROBOT_TYPES
+from sim_env.tasks.rewards import partial_reward, success_reward
+from sim_env.world.objects import ObjectSet, ObjectStatus
+from sim_env.world.physics import World
+
+PLACEMENT_ATTEMPTS = 1000
+SETTLE_MAX_TICKS = 800
+SETTLE_THRESHOLD = 0.0005
+OBJECT_TOO_HIGH = 0.1 + 0.49 * 2 * OBJECT_HALF  # sitting on top of an obstacle
+OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the floor
+OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
+# Named random streams (STYLE §6): adding draws to one never shifts another.
+STREAMS = ("layout", "placement", "throw")
+
+
+@dataclass
+class StepOutcome:
+    """What one decision event produced."""
+
+    ticks: int
+    terminated: bool
+    truncated: bool
+
+
+class Simulation:
+    """Owns the world, robots and objects of one env and runs the asynchronous macro-action loop."""
+
+    def __init__(self, config: EnvConfig, gui: bool = False):
+        self.config = config
+        self.world = World(gui=gui)
+        self.types = [ROBOT_TYPES[name] for name, _ in config.team]
+        self.names = [f"{name}_{i}" for name, count in config.team for i in range(count)]
+        self.has_receptacle = config.task == "foraging"
+        self._episode_seeds: np.random.SeedSequence | None = None
+        self.robots: list[Robot] = []
+        self.objects: ObjectSet | None = None
+        self.layout: LayoutGeometry | None = None
+        self.grid: MapGrid | None = None
+
+    # -- episode lifecycle -----------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None or self._episode_seeds is None:
+            self._episode_seeds = np.random.SeedSequence(seed)
+        episode = self._episode_seeds.spawn(1)[0]
+        rngs = dict(zip(STREAMS, (np.random.default_rng(s) for s in episode.spawn(len(STREAMS))), strict=True))
+        self.placement_rng = rngs["placement"]
+        self.throw_rng = rngs["throw"]
+
+        self.world.reset()
+        self.layout = LAYOUTS[self.config.layout](rngs["layout"], self.has_receptacle)
+        self.grid = MapGrid(self.layout.room_length, self.layout.room_width, self.config.pixels_per_metre)
+        self.world.build_room(self.layout)
+        self.occupancy = rasterize_obstacles(self.grid, self.layout.obstacle_polygons())
+        self._planners: dict[float, PathPlanner] = {}
+        self._obstacle_polys = [np.asarray(p, np.float32) for p in self.layout.obstacle_polygons(include_walls=False)]
+
+        object_xy = [self._sample_object_xy() for _ in range(self.layout.num_objects)]
+        yaws = self.placement_rng.uniform(-math.pi, math.pi, size=len(object_xy))
+        self.objects = ObjectSet(self.world, [self.world.add_object(xy, yaw) for xy, yaw in zip(object_xy, yaws)])
+        self.robots = []
+        self.body_owner: dict[int, Robot] = {}
+        placed: list[tuple[float, float, float]] = []
+        index = 0
+        for group, ((_, count), rtype) in enumerate(zip(self.config.team, self.types, strict=True)):
+            for _ in range(count):
+                xy = self._sample_robot_xy(rtype.spec.radius, placed, object_xy)
+                placed.append((*xy, rtype.spec.radius))
+                heading = float(self.placement_rng.uniform(-math.pi, math.pi))
+                robot = Robot(self, index, self.names[index], group, rtype, xy, heading)
+                for body in robot.body.bodies:
+                    self.body_owner[body] = robot
+                self.robots.append(robot)
+                index += 1
+        self._settle()
+
+        self.ready: Robot | None = None
+        self.decisions = 0
+        self.ticks = 0
+        self.inactivity = 0
+        self.team_stats = {"objects_gathered": 0, "obstacle_collisions": 0, "robot_collisions": 0}
+        self._select_ready()
+
+    def close(self) -> None:
+        self.world.close()
+
+    # -- placement -------------------------------------------------------------------------------------------
+    def _clear_of_obstacles(self, xy: tuple[float, float], clearance: float) -> bool:
+        pt = (float(xy[0]), float(xy[1]))
+        return all(cv2.pointPolygonTest(poly, pt, True) < -clearance for poly in self._obstacle_polys)
+
+    def _sample_object_xy(self) -> tuple[float, float]:
+        region = self.layout.spawn_region(self.layout.object_bounds).padded(OBJECT_HALF)
+        for _ in range(PLACEMENT_ATTEMPTS):
+            xy = region.sample(self.placement_rng)
+            if self.has_receptacle and in_receptacle(xy, self.layout.receptacle):
+                continue
+            if self._clear_of_obstacles(xy, OBJECT_CLEARANCE):
+                return xy
+        raise PlacementError(f"could not place an object in layout {self.layout.name!r} "
+                             f"after {PLACEMENT_ATTEMPTS} attempts")  # fmt: skip
+
+    def _sample_robot_xy(self, radius: float, placed, objects) -> tuple[float, float]:
+        region = self.layout.spawn_region(self.layout.robot_bounds).padded(radius)
+        obj = np.asarray(objects).reshape(-1, 2)
+        for _ in range(PLACEMENT_ATTEMPTS):
+            x, y = region.sample(self.placement_rng)
+            if any(math.hypot(x - px, y - py) < radius + pr for px, py, pr in placed):
+                continue
+            if len(obj) and np.min(np.hypot(obj[:, 0] - x, obj[:, 1] - y)) < radius + OBJECT_CLEARANCE:
+                continue
+            if self._clear_of_obstacles((x, y), radius):
+                return x, y
+        raise PlacementError(f"could not place a robot of radius {radius:.4f} m in layout {self.layout.name!r} "
+                             f"after {PLACEMENT_ATTEMPTS} attempts")  # fmt: skip
+
+    def _settle(self) -> None:
+        """Let stacked or overlapping objects come to rest; these ticks are not counted (reference §1.7)."""
+        bodies = [r.body.body_id for r in self.robots] + self.objects.ids
+        self.world.step()
+        self.world.step()
+        prev = self.world.positions(bodies)
+        for _ in range(SETTLE_MAX_TICKS):
+            self.world.step()
+            now = self.world.positions(bodies)
+            live = now[:, 2] > -1.0
+            if np.max(np.linalg.norm((now - prev)[live], axis=1), initial=0.0) <= SETTLE_THRESHOLD:
+                break
+            prev = now
+
+    # -- decisions -------------------------------------------------------------------------------------------
+    def _select_ready(self) -> None:
+        if self.ready is None:
+            self.ready = next((r for r in self.robots if r.state is RobotState.IDLE), None)
+
+    def apply(self, robot: Robot, action: int) -> None:
+        """Start the ready robot's macro-action ``action`` (flat index over (channel, row, col))."""
+        size = self.config.action_map_size
+        channel, rest = divmod(int(action), size * size)
+        row, col = divmod(rest, size)
+        robot.begin(channel, row, col)
+        robot.ticks_since_decision = 0
+        self.ready = None
+        self.decisions += 1
+
+    def advance(self) -> StepOutcome:
+        """Tick physics while every robot is busy, then settle objects, crediting and the episode end."""
+        pushers = [r for r in self.robots if r.type.credited_for_nearby_objects]
+        tracked = self.objects.available()
+        start = self.objects.poses(tracked)[:, :2] if (pushers and self.has_receptacle) else None
+        ticks = 0
+        robots = self.robots
+        while all(r.state is not RobotState.IDLE for r in robots):
+            self.world.step()
+            ticks += 1
+            for r in robots:
+                r.tick()
+        self.ticks += ticks
+        self._process_objects(tracked, start)
+        self._select_ready()
+        if any(r.objects_this_action for r in robots):
+            self.inactivity = 0
+        else:
+            self.inactivity += 1
+        terminated = self.objects.num_removed == len(self.objects)
+        truncated = self.inactivity >= self.config.inactivity_cutoff_per_robot * len(robots)
+        if self.config.max_cycles is not None and self.decisions >= self.config.max_cycles:
+            truncated = True
+        if terminated or truncated:
+            for r in robots:
+                r.stop()
+        return StepOutcome(ticks, terminated, truncated and not terminated)
+
+    def _process_objects(self, tracked: np.ndarray, start: np.ndarray | None) -> None:
+        available = self.objects.available()
+        if len(available) == 0:
+            return
+        poses = self.objects.poses(available)
+        for row, k in enumerate(available):
+            z = poses[row, 2]
+            if z > OBJECT_TOO_HIGH or z < OBJECT_TOO_LOW:
+                self._respawn_object(k)
+        if not self.has_receptacle:
+            return
+        robot_xy = np.array([r.pose()[:2] for r in self.robots])
+        start_of = {} if start is None else {int(k): start[i] for i, k in enumerate(tracked)}
+        for row, k in enumerate(available):
+            if self.objects.status[k] != ObjectStatus.AVAILABLE:
+                continue
+            xy = poses[row, :2]
+            closest = self.robots[int(np.argmin(np.hypot(*(robot_xy - xy).T)))]
+            credited = closest.type.credited_for_nearby_objects
+            if credited and int(k) in start_of:
+                decrease = self.distance_decrease(closest, start_of[int(k)], xy)
+                closest.rewards.add("partial", partial_reward(decrease, self.config.rewards))
+            if in_receptacle(xy, self.layout.receptacle):
+                self.gather_object(int(k), closest, rewarded=credited)
+
+    def _respawn_object(self, k: int) -> None:
+        xy = self._sample_object_xy()
+        yaw = float(self.placement_rng.uniform(-math.pi, math.pi))
+        self.world.teleport(self.objects.ids[k], (xy[0], xy[1], OBJECT_HALF), yaw)
+
+    # -- services for robots and tasks -----------------------------------------------------------------------
+    def planner_for(self, robot: Robot) -> PathPlanner:
+        """The planner on this robot's own map (ground truth for now, shared by robots of the same radius)."""
+        radius = robot.spec.radius
+        planner = self._planners.get(radius)
+        if planner is None:
+            planner = PathPlanner(self.grid, self.occupancy, radius, HALF_WIDTH)
+            self._planners[radius] = planner
+        return planner
+
+    def on_periodic_capture(self, robot: Robot) -> None:
+        """Hook for the camera map update every 200 ticks; ground-truth maps need no update."""
+
+    def receptacle_distance(self, robot: Robot, xy) -> float:
+        """Shortest-path distance (m) from ``xy`` to the receptacle on the robot's map; inf when unreachable."""
+        planner = self.planner_for(robot)
+        image = planner.distance_image(self.layout.receptacle)
+        return float(image[planner.snap(xy)])
+
+    def distance_decrease(self, robot: Robot, before, after) -> float:
+        """How much closer (m) an object moved to the receptacle; 0 when either end is unreachable."""
+        if not self.has_receptacle or not robot.type.earns_partial_rewards:
+            return 0.0
+        d0, d1 = self.receptacle_distance(robot, before), self.receptacle_distance(robot, after)
+        if not (math.isfinite(d0) and math.isfinite(d1)):
+            return 0.0  # deliberate fix: the reference's -1/96 m for unreachable cells made spurious rewards
+        return d0 - d1
+
+    def in_receptacle(self, xy) -> bool:
+        return self.has_receptacle and bool(in_receptacle(xy, self.layout.receptacle))
+
+    def is_available(self, k: int) -> bool:
+        return self.objects.status[k] == ObjectStatus.AVAILABLE
+
+    def gather_object(self, k: int, robot: Robot, rewarded: bool) -> None:
+        """Remove object ``k`` and count it for ``robot`` (with the success reward when ``rewarded``)."""
+        self.objects.remove(k)
+        robot.stats["objects"] += 1
+        robot.objects_this_action += 1
+        self.team_stats["objects_gathered"] += 1
+        if rewarded:
+            robot.rewards.add("success", success_reward(1, self.config.rewards))
+
+    def object_at(self, point, approach) -> int | None:
+        """The available object under ``point``, or just beyond it along ``approach`` (within half an object).
+
+        Unlike the reference's ray, which starts inside an object when the far half is selected and then misses,
+        this finds the object wherever on it the selected point lies (DESIGN §6).
+        """
+        available = self.objects.available()
+        if len(available) == 0:
+            return None
+        poses = self.objects.poses(available)
+        norm = math.hypot(*approach) or 1.0
+        ux, uy = approach[0] / norm, approach[1] / norm
+        margin = 0.5 / self.config.pixels_per_metre
+        for s in np.linspace(0.0, OBJECT_HALF, 5):
+            px, py = point[0] + s * ux, point[1] + s * uy
+            dx, dy = px - poses[:, 0], py - poses[:, 1]
+            c, sn = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+            local_x, local_y = c * dx + sn * dy, -sn * dx + c * dy
+            inside = (np.abs(local_x) <= OBJECT_HALF + margin) & (np.abs(local_y) <= OBJECT_HALF + margin)
+            if inside.any():
+                hits = np.flatnonzero(inside)
+                return int(available[hits[np.argmin(np.hypot(dx[hits], dy[hits]))]])
+        return None
+
+    @staticmethod
+    def forward_point(x: float, y: float, heading: float, forward: float, z: float) -> tuple[float, float, float]:
+        return (x + forward * math.cos(heading), y + forward * math.sin(heading), z)
+
+    def register_robot_body(self, body: int, robot: Robot) -> None:
+        self.body_owner[body] = robot
+
+    def unregister_robot_body(self, body: int) -> None:
+        self.body_owner.pop(body, None)
+
+    def classify_contacts(self, robot: Robot) -> tuple[bool, bool]:
+        """(touches an obstacle, touches another robot or what it carries) for the robot's bodies."""
+        obstacle = other = False
+        obstacles = self.world.obstacle_ids
+        owner = self.body_owner
+        for body in robot.collision_bodies:
+            for touched in self.world.contact_bodies(body):
+                if touched in obstacles:
+                    obstacle = True
+                else:
+                    o = owner.get(touched)
+                    if o is not None and o is not robot:
+                        other = True
+        return obstacle, other

@@ -1,0 +1,232 @@
+"""The PettingZoo ParallelEnv adapter over :class:`~sim_env.core.Simulation`.
+
+## Description
+A team of mobile manipulators (lifting, pushing, throwing or rescue robots) in one of six rooms either forages
+(brings 4.4 cm objects into the receptacle in the top-right corner) or searches and rescues (finds objects and
+rescues them). Robots act asynchronously with macro-actions: each selects a pixel of its egocentric 1 m x 1 m
+spatial action map and drives there along a shortest path, optionally ending with its end-effector action.
+
+## Action Space
+``Discrete(C * 96 * 96)`` per agent, index order (channel, row, col); C = 1 for pushing robots (move) and 2 for the
+others (channel 1: move, then lift / drop, throw or rescue). Row 0 is ahead of the robot; it sits at the centre.
+
+## Observation Space
+``Box(0, 1, (C_obs, 96, 96), float32)``, channel-first, egocentric (the agent at the centre facing up); the channel
+order is ``env.channel_names(agent)``: overhead map, agent map, shortest-path distance to the receptacle (foraging
+only) and shortest-path distance from the agent.
+
+## Rewards
+Named terms (``infos[agent]["reward_terms"]``): success +1 per object gathered or rescued, partial 2.0 x the decrease
+of an object's shortest-path distance to the receptacle, obstacle collision -0.25, robot collision -1, pointless drop
+-0.25. What an agent earns between two of its decisions is delivered when it is ready again (or at episode end).
+
+## Starting State
+Random layout offsets, objects and robots per the layout's spawn rules (objects and robots on opposite sides of
+dividers and door walls), random headings, settled physics. The first agent is ready; the others follow in
+zero-tick steps.
+
+## Episode End
+Terminated when every object is removed. Truncated after 100 decisions per robot in a row without any object
+removed (the inactivity cutoff), or after ``max_cycles`` steps if given.
+
+## Arguments
+``team``, ``layout``, ``task``, ``intention``, ``partial_observations``, ``inactivity_cutoff_per_robot``,
+``max_cycles``, ``rewards``, ``render_mode``; or a paper experiment name as the first argument.
+
+## Version History
+- v0: initial release (ground-truth observations).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from sim_env.config import EnvConfig
+from sim_env.core import Simulation
+from sim_env.errors import ActionTypeError, EpisodeOverError, InvalidActionError
+from sim_env.mapping.observation import GroundTruthObserver
+from sim_env.rendering import Renderer
+from sim_env.robots.robot import RobotState
+from sim_env.tasks.rewards import REWARD_TERMS
+
+MAX_INTENTION_WAYPOINTS = 64
+RENDER_MODES = ("rgb_array", "human")
+
+
+class SpatialIntentionParallelEnv(ParallelEnv):
+    """Multi-robot foraging / rescue with asynchronous macro-actions; one step = one decision event."""
+
+    metadata = {"name": "sim_env_v0", "render_modes": list(RENDER_MODES), "render_fps": 8, "is_parallelizable": True}
+
+    def __init__(self, config: EnvConfig, render_mode: str | None = None):
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise InvalidActionError(f"unknown render_mode {render_mode!r}; valid: None, {', '.join(RENDER_MODES)}")
+        self.config = config
+        self.render_mode = render_mode
+        self.max_cycles = config.max_cycles
+        self.sim = Simulation(config)
+        self.observer = GroundTruthObserver(self.sim)
+        self.possible_agents = list(self.sim.names)
+        self.agents: list[str] = []
+        self._index = {name: i for i, name in enumerate(self.possible_agents)}
+        self._channels = self.observer.names
+        size = config.action_map_size
+        self._obs_space = gymnasium.spaces.Box(0.0, 1.0, (len(self._channels), size, size), np.float32)
+        self._action_spaces = {
+            name: gymnasium.spaces.Discrete(self.sim.types[group].spec.action_channels * size * size)
+            for name, group in zip(self.possible_agents, self._groups(), strict=True)
+        }
+        self._renderer: Renderer | None = None
+        self._done = True
+        self._steps = 0
+
+    def _groups(self) -> list[int]:
+        return [g for g, (_, count) in enumerate(self.config.team) for _ in range(count)]
+
+    # -- spaces ----------------------------------------------------------------------------------------------
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - spaces must be the same object on every call
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        self._check_agent(agent)
+        return self._obs_space
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        self._check_agent(agent)
+        return self._action_spaces[agent]
+
+    def channel_names(self, agent: str | None = None) -> tuple[str, ...]:
+        """Names of the observation channels, in order (the same for every agent)."""
+        if agent is not None:
+            self._check_agent(agent)
+        return self._channels
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise InvalidActionError(f"unknown agent {agent!r}; agents are: {', '.join(self.possible_agents)}")
+
+    # -- episode ---------------------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self.sim.reset(seed)
+        self.observer.reset()
+        self.agents = list(self.possible_agents)
+        self._done = False
+        self._steps = 0
+        self._observations = {a: np.zeros(self._obs_space.shape, np.float32) for a in self.agents}
+        self._refresh_ready_observation()
+        return self._copy_observations(), self._infos(dict.fromkeys(self.agents, self._zero_terms()))
+
+    def step(self, actions: dict[str, Any]):
+        if self._done:
+            raise EpisodeOverError("step() called after the episode ended; call reset() first")
+        ready = self.sim.ready
+        parsed = self._validate(actions)
+        if ready is not None:
+            if ready.name not in parsed:
+                raise InvalidActionError(f"agent {ready.name!r} is ready and needs an action; got actions for "
+                                         f"{sorted(parsed) or 'no agent'}")  # fmt: skip
+            self.sim.apply(ready, parsed[ready.name])
+        outcome = self.sim.advance()
+        self._steps += 1
+        truncated = outcome.truncated
+        if self.max_cycles is not None and self._steps >= self.max_cycles and not outcome.terminated:
+            truncated = True
+            for r in self.sim.robots:
+                r.stop()
+        done = outcome.terminated or truncated
+        rewards, terms = {}, {}
+        for r in self.sim.robots:
+            deliver = done or r is self.sim.ready
+            t = r.rewards.pop() if deliver else self._zero_terms()
+            terms[r.name] = t
+            rewards[r.name] = float(sum(t.values()))
+            r.stats["reward"] += rewards[r.name]
+        if not done:
+            self._refresh_ready_observation()
+        observations = self._copy_observations()
+        infos = self._infos(terms)
+        terminations = dict.fromkeys(self.agents, bool(outcome.terminated))
+        truncations = dict.fromkeys(self.agents, bool(truncated))
+        if done:
+            self._done = True
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def _validate(self, actions: dict[str, Any]) -> dict[str, int]:
+        if not isinstance(actions, dict):
+            raise ActionTypeError(f"actions must be a dict of agent name -> int, not {type(actions).__name__}")
+        parsed = {}
+        for agent, action in actions.items():
+            if agent not in self._index:
+                raise InvalidActionError(f"action for unknown agent {agent!r}; agents are: "
+                                         f"{', '.join(self.possible_agents)}")  # fmt: skip
+            if isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer):
+                action = action.item()
+            if isinstance(action, bool) or not isinstance(action, int | np.integer):
+                raise ActionTypeError(f"action for {agent!r} must be an integer index, got {action!r} "
+                                      f"({type(action).__name__})")  # fmt: skip
+            n = self._action_spaces[agent].n
+            if not 0 <= int(action) < n:
+                raise InvalidActionError(f"action {int(action)} for {agent!r} is out of range; valid actions are "
+                                         f"0..{n - 1} (channel, row, col over {n // 9216} x 96 x 96)")  # fmt: skip
+            parsed[agent] = int(action)
+        return parsed
+
+    def _refresh_ready_observation(self) -> None:
+        ready = self.sim.ready
+        if ready is not None:
+            self._observations[ready.name] = self.observer.observe(ready)
+
+    def _copy_observations(self) -> dict[str, np.ndarray]:
+        # Copies: observations never share memory between steps or agents.
+        return {a: self._observations[a].copy() for a in self.agents}
+
+    @staticmethod
+    def _zero_terms() -> dict[str, float]:
+        return dict.fromkeys(REWARD_TERMS, 0.0)
+
+    def _infos(self, terms: dict[str, dict[str, float]]) -> dict[str, dict]:
+        sim = self.sim
+        team = dict(sim.team_stats, simulated_ticks=sim.ticks, decisions=sim.decisions)
+        infos = {}
+        for r in sim.robots:
+            intention = np.full((MAX_INTENTION_WAYPOINTS, 2), np.nan, np.float32)
+            if r.state is not RobotState.IDLE and len(r.intention):
+                path = r.intention[:MAX_INTENTION_WAYPOINTS]
+                intention[: len(path)] = path
+            infos[r.name] = {
+                "ready": r is sim.ready,
+                "duration": r.ticks_since_decision,
+                "intention": intention,
+                "reward_terms": dict(terms[r.name]),
+                "agent_stats": dict(r.stats),
+                "team": dict(team),
+            }
+        return infos
+
+    # -- extras ----------------------------------------------------------------------------------------------
+    def state(self) -> np.ndarray:
+        """Global ground-truth overhead and agent maps (2, H, W), for centralised critics."""
+        return self.observer.state()
+
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode)
+        frame = self._renderer.frame(self.sim)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._renderer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self.sim.close()
