@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sim_env.actions import unravel_action
 from sim_env.config import EnvConfig
 from sim_env.errors import PlacementError
 from sim_env.layouts import LAYOUTS, LayoutGeometry, in_receptacle
@@ -78,7 +79,9 @@ class Simulation:
 
         object_xy = [self._sample_object_xy() for _ in range(self.layout.num_objects)]
         yaws = self.placement_rng.uniform(-math.pi, math.pi, size=len(object_xy))
-        self.objects = ObjectSet(self.world, [self.world.add_object(xy, yaw) for xy, yaw in zip(object_xy, yaws)])
+        self.objects = ObjectSet(
+            self.world, [self.world.add_object(xy, yaw) for xy, yaw in zip(object_xy, yaws, strict=True)]
+        )
         self.robots = []
         self.body_owner: dict[int, Robot] = {}
         placed: list[tuple[float, float, float]] = []
@@ -156,10 +159,7 @@ class Simulation:
 
     def apply(self, robot: Robot, action: int) -> None:
         """Start the ready robot's macro-action ``action`` (flat index over (channel, row, col))."""
-        size = self.config.action_map_size
-        channel, rest = divmod(int(action), size * size)
-        row, col = divmod(rest, size)
-        robot.begin(channel, row, col)
+        robot.begin(*unravel_action(action, self.config.action_map_size))
         robot.ticks_since_decision = 0
         self.ready = None
         self.decisions += 1
@@ -216,6 +216,10 @@ class Simulation:
                 closest.rewards.add("partial", partial_reward(decrease, self.config.rewards))
             if in_receptacle(xy, self.layout.receptacle):
                 self.gather_object(int(k), closest, rewarded=credited)
+
+    def place_object(self, k: int, xy: tuple[float, float], yaw: float = 0.0) -> None:
+        """Put available object ``k`` on the floor at a pose (for scenarios and tests)."""
+        self.world.teleport(self.objects.ids[k], (xy[0], xy[1], OBJECT_HALF), yaw)
 
     def _respawn_object(self, k: int) -> None:
         xy = self._sample_object_xy()

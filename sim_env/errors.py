@@ -44,5 +44,5 @@ class PlacementError(SimEnvError, RuntimeError):
     """Random placement of robots or objects failed after the bounded number of retries."""
 
 
-class DependencyNotInstalled(SimEnvError, ImportError):
+class MissingDependencyError(SimEnvError, ImportError):
     """An optional dependency is needed for the requested feature."""

@@ -39,8 +39,7 @@ removed (the inactivity cutoff), or after ``max_cycles`` steps if given.
 
 from __future__ import annotations
 
-import functools
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -61,7 +60,12 @@ RENDER_MODES = ("rgb_array", "human")
 class SpatialIntentionParallelEnv(ParallelEnv):
     """Multi-robot foraging / rescue with asynchronous macro-actions; one step = one decision event."""
 
-    metadata = {"name": "sim_env_v0", "render_modes": list(RENDER_MODES), "render_fps": 8, "is_parallelizable": True}
+    metadata: ClassVar[dict] = {
+        "name": "sim_env_v0",
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 8,
+        "is_parallelizable": True,
+    }
 
     def __init__(self, config: EnvConfig, render_mode: str | None = None):
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -89,12 +93,11 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         return [g for g, (_, count) in enumerate(self.config.team) for _ in range(count)]
 
     # -- spaces ----------------------------------------------------------------------------------------------
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - spaces must be the same object on every call
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The same Box object on every call (spaces are created once)."""
         self._check_agent(agent)
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
     def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
         self._check_agent(agent)
         return self._action_spaces[agent]

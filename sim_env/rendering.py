@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from sim_env.errors import DependencyNotInstalled
+from sim_env.errors import MissingDependencyError
 from sim_env.layouts.base import RECEPTACLE_SIZE
 from sim_env.mapping.raster import SHIFT, draw_polyline, fill_polygons, object_polygons, robot_footprint, to_cv_points
 from sim_env.robots.robot import RobotState
@@ -54,7 +54,7 @@ def scene_frame(sim: Simulation, scale: int = SCALE) -> np.ndarray:
         color = ROBOT_COLORS[r.index % len(ROBOT_COLORS)]
         pose = r.pose()
         if r.state is not RobotState.IDLE and len(r.intention):
-            path = np.vstack([np.asarray(pose[:2])[None], r.intention[r.controller.index:]])
+            path = np.vstack([np.asarray(pose[:2])[None], r.intention[r.controller.index :]])
             pts = to_cv_points(big_grid, path) + np.round(offset * (1 << SHIFT)).astype(np.int32)
             cv2.polylines(big, [pts], False, color, 2, lineType=cv2.LINE_AA, shift=SHIFT)
             cv2.circle(big, tuple(int(v) for v in pts[-1]), 4 * (1 << SHIFT), color, 2, cv2.LINE_AA, SHIFT)
@@ -95,7 +95,7 @@ class Renderer:
         try:
             import matplotlib.pyplot as plt
         except ImportError as e:  # pragma: no cover - depends on the install
-            raise DependencyNotInstalled(
+            raise MissingDependencyError(
                 "render_mode='human' needs matplotlib: pip install 'spatial-intention-maps[viz]'"
             ) from e
         if self._figure is None:

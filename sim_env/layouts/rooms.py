@@ -67,9 +67,7 @@ def _wall_with_doors(name: str, thickness: float, y_range: float) -> LayoutBuild
             Box((length / 2 - outer / 2, y_off), (outer, thickness)),
         )
         half = thickness / 2
-        junctions = [
-            Corner((sx * length / 2, y_off + sy * half), (-sx, sy)) for sx in (-1, 1) for sy in (-1, 1)
-        ]
+        junctions = [Corner((sx * length / 2, y_off + sy * half), (-sx, sy)) for sx in (-1, 1) for sy in (-1, 1)]
         corners = tuple(room_corners(length, width, receptacle) + junctions)
         return LayoutGeometry(
             name, length, width, n, dividers, corners, receptacle,

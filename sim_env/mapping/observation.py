@@ -143,4 +143,4 @@ class GroundTruthObserver:
         return np.stack([overhead, agents])
 
 
-__all__ = ["OBJECT", "OBSTACLE", "ObjectStatus", "GroundTruthObserver", "channel_names", "crop", "egocentric_affine"]
+__all__ = ["OBJECT", "OBSTACLE", "GroundTruthObserver", "ObjectStatus", "channel_names", "crop", "egocentric_affine"]

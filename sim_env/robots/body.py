@@ -74,6 +74,16 @@ class RobotBody:
                 (self.hooks_offset, 0, HOOKS_HALF[2] + 0.001), (0, 0, 0), physicsClientId=cid,
             )  # fmt: skip
 
+    def teleport(self, xy: tuple[float, float], heading: float) -> None:
+        """Reset the pose of the base (and the end-effector body) and move the drive target along."""
+        world = self.world
+        world.teleport(self.body_id, (xy[0], xy[1], 0.0), heading)
+        if self.hooks_id is not None:
+            hx = xy[0] + self.hooks_offset * math.cos(heading)
+            hy = xy[1] + self.hooks_offset * math.sin(heading)
+            world.teleport(self.hooks_id, (hx, hy, HOOKS_HALF[2] + 0.001), heading)
+        self.drive_to(xy[0], xy[1], heading)
+
     def pose(self) -> tuple[float, float, float]:
         return self.world.pose2d(self.body_id)
 

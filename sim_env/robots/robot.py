@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim_env.actions import pixel_to_target
 from sim_env.robots.body import RobotBody
 from sim_env.robots.controller import EndReason, MotionController, Plan, plan_waypoints
 from sim_env.tasks.rewards import RewardAccumulator, collision_penalty
@@ -79,13 +80,7 @@ class Robot:
         """Plan the move for a selected action-map pixel and start executing it."""
         sim = self.sim
         x, y, h = self.pose()
-        ppm = sim.grid.pixels_per_metre
-        half = sim.config.action_map_size / 2
-        dx = ((col + 0.5) - half) / ppm  # right of the robot
-        dy = (half - (row + 0.5)) / ppm  # ahead of the robot
-        dist = math.hypot(dx, dy)
-        bearing = h + math.atan2(-dx, dy)
-        target = (x + dist * math.cos(bearing), y + dist * math.sin(bearing))
+        target = pixel_to_target((x, y, h), row, col, sim.config.action_map_size, sim.grid.pixels_per_metre)
         self.channel = channel
         self.locked_object = None
         if channel == 1 and self.type.locks_onto_objects(self):
@@ -144,6 +139,10 @@ class Robot:
     def stop(self) -> None:
         """End whatever the robot is doing (episode end); a throw still in flight earns nothing."""
         self.state = RobotState.IDLE
+
+    def teleport(self, xy: tuple[float, float], heading: float) -> None:
+        """Place the idle robot at a pose (for scenarios and tests); the drive target moves with it."""
+        self.body.teleport(xy, heading)
 
     def within_reach(self, tolerance: float = 0.005) -> bool:
         return self.controller.distance_to_final() < tolerance

@@ -67,4 +67,4 @@ class RobotSpec:
         return self.end_effector_location + 0.008 + OBJECT_HALF
 
     def cspace_radius_px(self, pixels_per_metre: int) -> int:
-        return int(math.floor(self.radius * pixels_per_metre))
+        return math.floor(self.radius * pixels_per_metre)
