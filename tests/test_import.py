@@ -1,0 +1,27 @@
+"""sim_env must stay importable without torch or the learner."""
+
+import subprocess
+import sys
+
+
+def test_importing_sim_env_imports_no_torch():
+    code = (
+        "import sys, sim_env\n"
+        "env = sim_env.parallel_env(team='lifting_1', layout='small_empty')\n"
+        "env.reset(seed=0)\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'torchrl', 'tensordict', 'marl_agents'))\n"
+        "print(bad)\n"
+        "sys.exit(1 if bad else 0)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_version_and_registration():
+    import pettingzoo
+
+    import sim_env
+
+    assert sim_env.__version__
+    assert "sim_env/Foraging-v0" in pettingzoo.parallel_registry
+    assert "sim_env/Rescue-v0" in pettingzoo.parallel_registry

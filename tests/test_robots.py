@@ -1,0 +1,161 @@
+"""Robot behaviour against the reference's numbers (reference §2, §3, Appendix A)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim_env.robots.robot import RobotState
+
+
+def test_straight_driving_is_about_one_millimetre_per_tick(scenario):
+    s = scenario("lifting_1").place(robots=[((-0.3, 0.0), 0.0)])
+    robot = s.sim.robots[0]
+    x0 = robot.pose()[0]
+    t0 = s.sim.ticks
+    s.act((-0.3 + 0.297, 0.0))
+    moved, ticks = robot.pose()[0] - x0, s.sim.ticks - t0
+    # Reference: a 0.297 m end-effector target moved the robot 0.2216 m in 224 ticks (the standoff is 0.0735 m).
+    assert moved == pytest.approx(0.297 - robot.spec.standoff, abs=0.004)
+    assert 205 <= ticks <= 240
+    assert moved / ticks == pytest.approx(0.001, rel=0.08)
+
+
+def test_turning_is_about_three_degrees_per_tick(scenario):
+    s = scenario("lifting_1").place(robots=[((0.2, 0.0), 0.0)])
+    robot = s.sim.robots[0]
+    t0 = s.sim.ticks
+    s.act((0.2 - 0.3, 0.0))
+    ticks = s.sim.ticks - t0
+    # Reference: a target 0.3 m behind took about 290 ticks, 66 of them turning 179 degrees.
+    assert 270 <= ticks <= 310
+    assert abs(abs(robot.pose()[2]) - math.pi) < math.radians(3)
+
+
+def test_lift_carry_and_drop_into_receptacle_earns_success_plus_partial(scenario):
+    s = scenario("lifting_1").place(robots=[((0.1, 0.1), 0.0)], objects=[((0.24, 0.1), 0.4)])
+    sim, robot = s.sim, s.sim.robots[0]
+    # Select a point in the far half of the object: the lock-on must still lift it (DESIGN §6).
+    s.act((0.24 + 0.015, 0.1 + 0.01), channel=1)
+    assert robot.carrying
+    cube_z = sim.objects.poses([robot.carried_object])[0, 2]
+    assert cube_z == pytest.approx(0.062, abs=0.003)
+    k = robot.carried_object
+    before = sim.receptacle_distance(robot, sim.objects.poses([k])[0, :2])
+    _, rewards, *_, infos = s.act((0.36, 0.25), channel=0)
+    now = sim.objects.poses([k])[0, :2]
+    carry_terms = infos[robot.name]["reward_terms"]
+    assert carry_terms["partial"] == pytest.approx(2.0 * (before - sim.receptacle_distance(robot, now)), abs=1e-6)
+    before_drop = sim.receptacle_distance(robot, now)
+    gathered_before = sim.team_stats["objects_gathered"]
+    _, rewards, *_, infos = s.act((0.44, 0.44), channel=1)
+    terms = infos[robot.name]["reward_terms"]
+    assert terms["success"] == 1.0
+    assert terms["pointless_drop"] == 0.0
+    # 1 + 2 x the distance decrease (the drop point is inside the receptacle, where the distance is ~0).
+    assert rewards[robot.name] == pytest.approx(1.0 + 2.0 * before_drop, abs=0.03)
+    assert sim.team_stats["objects_gathered"] == gathered_before + 1
+    assert sim.objects.status[k] == 2
+
+
+def test_drop_outside_receptacle_costs_a_quarter(scenario):
+    s = scenario("lifting_1").place(robots=[((-0.2, -0.1), 0.0)], objects=[((-0.06, -0.1), 0.0)])
+    robot = s.sim.robots[0]
+    s.act((-0.06, -0.1), channel=1)
+    assert robot.carrying
+    _, rewards, *_, infos = s.act((-0.05, -0.1), channel=1)  # drop in place, far from the receptacle
+    terms = infos[robot.name]["reward_terms"]
+    assert not robot.carrying
+    assert terms["pointless_drop"] == -0.25
+    assert terms["success"] == 0.0
+    assert s.sim.is_available(0)
+
+
+def test_channel_zero_does_not_lift(scenario):
+    s = scenario("lifting_1").place(robots=[((-0.2, -0.1), 0.0)], objects=[((-0.06, -0.1), 0.0)])
+    s.act((-0.06, -0.1), channel=0)
+    assert not s.sim.robots[0].carrying
+
+
+def test_throws_land_about_a_quarter_metre_behind(scenario):
+    s = scenario("throwing_1").place(robots=[((0.0, 0.0), 0.0)], objects=[((0.2, 0.0), 0.0)])
+    sim, robot = s.sim, s.sim.robots[0]
+    behind, lateral = [], []
+    for i in range(16):
+        robot.teleport((-0.1, 0.0), 0.0)
+        sim.place_object(0, (0.05, 0.0), 0.0)
+        for _ in range(10):
+            sim.world.step()
+        s.act((0.05, 0.0), channel=1)
+        assert robot.state is RobotState.IDLE, f"throw {i} did not finish"
+        x, y, h = robot.pose()
+        ox, oy = sim.objects.poses([0])[0, :2]
+        behind.append(-((ox - x) * math.cos(h) + (oy - y) * math.sin(h)))
+        lateral.append(-(ox - x) * math.sin(h) + (oy - y) * math.cos(h))
+    # Reference: 0.237 +- 0.045 m behind the robot centre (range 0.135-0.345), lateral std 0.085 m, over 40 throws.
+    assert np.mean(behind) == pytest.approx(0.237, abs=0.05)
+    assert 0.01 < np.std(behind) < 0.1
+    assert 0.02 < np.std(lateral) < 0.15
+
+
+def test_rescue_removes_its_object_with_success_reward(scenario):
+    s = scenario("rescue_1", task="rescue").place(robots=[((0.0, 0.0), 0.0)], objects=[((0.15, 0.0), 0.7)])
+    _, rewards, *_, infos = s.act((0.15 + 0.012, 0.0), channel=1)
+    name = s.sim.robots[0].name
+    assert infos[name]["reward_terms"]["success"] == 1.0
+    assert infos[name]["reward_terms"]["partial"] == 0.0
+    assert s.sim.objects.status[0] == 2
+    assert infos[name]["team"]["objects_gathered"] == 1
+
+
+def test_driving_into_a_wall_is_an_obstacle_collision(scenario):
+    s = scenario("pushing_1").place(robots=[((0.3, 0.0), 0.0)])
+    _, rewards, *_, infos = s.act((0.56, 0.0))  # the selected point lies beyond the right wall
+    name = s.sim.robots[0].name
+    assert infos[name]["reward_terms"]["obstacle_collision"] == -0.25
+    assert infos[name]["team"]["obstacle_collisions"] == 1
+
+
+def test_driving_away_from_a_wall_it_starts_against_is_not_penalised(scenario):
+    # The backpack (0.0435 m behind the origin) touches the right wall; contacts in the first 5 mm are ignored.
+    s = scenario("lifting_1").place(robots=[((0.5 - 0.0437, 0.0), math.pi)])
+    _, rewards, *_, infos = s.act((0.1, 0.0))
+    name = s.sim.robots[0].name
+    assert infos[name]["reward_terms"]["obstacle_collision"] == 0.0
+
+
+def test_robot_collision_penalises_the_moving_robot(scenario):
+    s = scenario("lifting_2").place(robots=[((-0.2, 0.0), 0.0), ((0.05, 0.0), math.pi / 2)])
+    first, second = s.sim.robots
+    penalty = 0.0
+    *_, infos = s.act((0.1, 0.0), robot=first)  # aim through the second robot; zero ticks pass: it is its turn
+    *_, infos = s.act((0.05, 0.0), robot=second)  # the second turns in place
+    for _ in range(20):
+        penalty += infos[first.name]["reward_terms"]["robot_collision"]
+        if infos[first.name]["ready"]:
+            break
+        *_, infos = s.act(s.sim.ready.pose()[:2])
+    assert first.stats["robot_collisions"] == 1
+    # Delivered once, at the step where the first robot is ready again.
+    assert penalty == -1.0
+
+
+def test_objects_pushed_into_the_receptacle_are_removed_and_counted(scenario):
+    s = scenario("pushing_1").place(robots=[((0.15, 0.4), 0.0)], objects=[((0.25, 0.4), 0.0)])
+    sim, robot = s.sim, s.sim.robots[0]
+    _, rewards, *_, infos = s.act((0.47, 0.4))
+    assert sim.objects.status[0] == 2
+    assert infos[robot.name]["team"]["objects_gathered"] == 1
+    assert infos[robot.name]["reward_terms"]["success"] == 1.0
+    assert infos[robot.name]["reward_terms"]["partial"] > 0.0
+
+
+def test_objects_pushed_in_by_a_lifter_count_but_are_not_rewarded(scenario):
+    s = scenario("lifting_1").place(robots=[((0.15, 0.4), 0.0)], objects=[((0.25, 0.4), 0.0)])
+    sim, robot = s.sim, s.sim.robots[0]
+    _, rewards, *_, infos = s.act((0.47, 0.4), channel=0)
+    assert sim.objects.status[0] == 2
+    assert infos[robot.name]["team"]["objects_gathered"] == 1
+    assert infos[robot.name]["reward_terms"]["success"] == 0.0
