@@ -119,8 +119,9 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._done = False
         self._steps = 0
-        self._observations = {a: np.zeros(self._obs_space.shape, np.float32) for a in self.agents}
-        self._refresh_ready_observation()
+        # Every agent starts with its real first observation (the reference maps all robots at reset), so the
+        # first decisions of the others are not made on blanks.
+        self._observations = {r.name: self.observer.observe(r) for r in self.sim.robots}
         return self._copy_observations(), self._infos(dict.fromkeys(self.agents, self._zero_terms()))
 
     def step(self, actions: dict[str, Any]):

@@ -1,0 +1,68 @@
+"""PettingZoo's conformance tests on every layout, on homogeneous and heterogeneous teams and on both tasks."""
+
+from __future__ import annotations
+
+import functools
+import types
+
+import pettingzoo
+import pytest
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+import sim_env
+
+LAYOUTS = sim_env.LAYOUTS.names()
+TEAMS = [("lifting_4", "foraging"), ("pushing_4", "foraging"), ("lifting_2_throwing_2", "foraging"),
+         ("lifting_2_pushing_2", "foraging"), ("rescue_4", "rescue")]  # fmt: skip
+CASES = [pytest.param(layout, team, task, id=f"{team}-{layout}") for layout in LAYOUTS for team, task in TEAMS]
+CYCLES = 25
+
+
+@pytest.mark.parametrize(("layout", "team", "task"), CASES)
+def test_parallel_api(layout, team, task):
+    env = sim_env.parallel_env(team=team, layout=layout, task=task)
+    parallel_api_test(env, num_cycles=CYCLES)
+    env.close()
+
+
+@pytest.mark.parametrize(("layout", "team", "task"), CASES)
+def test_aec_api(layout, team, task):
+    aec = parallel_to_aec(sim_env.parallel_env(team=team, layout=layout, task=task))
+    api_test(aec, num_cycles=CYCLES)
+    aec.close()
+
+
+@pytest.mark.parametrize(("layout", "team", "task"), CASES)
+def test_render(layout, team, task):
+    render_test(functools.partial(sim_env.env, team=team, layout=layout, task=task))
+
+
+@pytest.mark.parametrize(("layout", "team", "task"), CASES)
+def test_max_cycles(layout, team, task):
+    module = types.SimpleNamespace(
+        parallel_env=functools.partial(sim_env.parallel_env, team=team, layout=layout, task=task),
+        env=functools.partial(sim_env.env, team=team, layout=layout, task=task),
+    )
+    max_cycles_test(module)
+
+
+def test_single_robot_team_passes_the_parallel_api():
+    parallel_api_test(sim_env.parallel_env(team="lifting_1", layout="small_empty"), num_cycles=CYCLES)
+
+
+def test_registered_ids_make_envs():
+    env = pettingzoo.make("parallel", "sim_env/Foraging-v0", team="pushing_4", layout="small_empty")
+    assert env.possible_agents == ["pushing_0", "pushing_1", "pushing_2", "pushing_3"]
+    rescue = pettingzoo.make("parallel", "sim_env/Rescue-v0", layout="large_empty")
+    assert rescue.possible_agents[0] == "rescue_0"
+    assert rescue.channel_names() == ("overhead", "agents", "agent_distance")
+
+
+def test_experiment_names_construct():
+    env = sim_env.parallel_env("lifting_2_throwing_2-large_doors-base")
+    assert env.possible_agents == ["lifting_0", "lifting_1", "throwing_0", "throwing_1"]
+    assert env.config.layout == "large_doors"
+    assert len(sim_env.experiment_names()) == 91
+    for name in sim_env.available_experiments():
+        sim_env.parallel_env(name)
