@@ -118,8 +118,8 @@ def test_robots_and_objects_spawn_on_opposite_sides(name):
         bound = sim.layout.robot_bounds
         robot_min = min(r.pose()[axis] for r in sim.robots)
         objects = sim.objects.poses()[:, axis]
-        assert robot_min >= list(bound.values())[0] + sim.robots[0].spec.radius - 1e-3
-        assert objects.max() <= list(sim.layout.object_bounds.values())[0] - 0.022 + 2e-3
+        assert robot_min >= next(iter(bound.values())) + sim.robots[0].spec.radius - 1e-3
+        assert objects.max() <= next(iter(sim.layout.object_bounds.values())) - 0.022 + 2e-3
     env.close()
 
 
