@@ -32,6 +32,9 @@ SETTLE_THRESHOLD = 0.0005
 OBJECT_TOO_HIGH = 0.1 + 0.49 * 2 * OBJECT_HALF  # sitting on top of an obstacle
 OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the floor
 OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
+CARRY_REACH = 0.1  # a carried object's far corner from the robot origin
+# Contact points are reported up to Bullet's contact-breaking threshold (0.02 m) from the surfaces.
+CONTACT_MARGIN = 0.03
 # Named random streams (STYLE §6): adding draws to one never shifts another.
 STREAMS = ("layout", "placement", "throw")
 
@@ -303,17 +306,23 @@ class Simulation:
     def unregister_robot_body(self, body: int) -> None:
         self.body_owner.pop(body, None)
 
-    def classify_contacts(self, robot: Robot) -> tuple[bool, bool]:
-        """(touches an obstacle, touches another robot or what it carries) for the robot's bodies."""
-        obstacle = other = False
+    def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
+        """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).
+
+        A cheap broadphase query around the robot comes first; only when an obstacle or another robot's body is
+        near are the robot's contact points read (most ticks in open space need no contact query at all).
+        """
+        reach = (CARRY_REACH if robot.carrying else robot.spec.radius) + CONTACT_MARGIN
         obstacles = self.world.obstacle_ids
         owner = self.body_owner
+        near = self.world.bodies_near(x, y, reach)
+        if not any(b in obstacles or ((o := owner.get(b)) is not None and o is not robot) for b in near):
+            return False, False
+        obstacle = other = False
         for body in robot.collision_bodies:
             for touched in self.world.contact_bodies(body):
                 if touched in obstacles:
                     obstacle = True
-                else:
-                    o = owner.get(touched)
-                    if o is not None and o is not robot:
-                        other = True
+                elif (o := owner.get(touched)) is not None and o is not robot:
+                    other = True
         return obstacle, other

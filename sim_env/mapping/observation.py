@@ -15,8 +15,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from sim_env.mapping.raster import fill_polygons, object_polygons, robot_footprint
-from sim_env.world.objects import ObjectStatus
+from sim_env.mapping.raster import draw_footprints, fill_convex, fill_polygons, object_polygons, robot_footprint
 
 if TYPE_CHECKING:
     from sim_env.core import Simulation
@@ -55,12 +54,34 @@ def egocentric_affine(grid_shape: tuple[int, int], ppm: int, pose: tuple[float, 
     ])  # fmt: skip
 
 
-def crop(stack: np.ndarray, grid_shape, ppm: int, pose, size: int) -> np.ndarray:
-    """Warp a (H, W, C) global stack into a (size, size, C) egocentric crop (nearest neighbour, zero fill)."""
+def crop(layers: list[np.ndarray], grid_shape, ppm: int, pose, size: int) -> np.ndarray:
+    """Warp 2-D global layers into a (len(layers), size, size) egocentric stack (nearest neighbour, zero fill).
+
+    One affine for the whole stack; a warp per contiguous layer is cheaper than stacking them channel-last.
+    """
     m = egocentric_affine(grid_shape, ppm, pose, size)
-    out = cv2.warpAffine(stack, m, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)  # fmt: skip
-    return out.reshape(size, size, -1)
+    out = np.empty((len(layers), size, size), np.float32)
+    for c, layer in enumerate(layers):
+        cv2.warpAffine(layer, m, (size, size), dst=out[c], flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                       borderMode=cv2.BORDER_CONSTANT, borderValue=0)  # fmt: skip
+    return out
+
+
+def distance_channels(crops: np.ndarray, global_max: np.ndarray) -> None:
+    """In place: unreachable (inf) cells take their map's largest finite distance, then scale and subtract the
+    crop's minimum (reference §5.6). ``crops`` is (k, size, size) in metres, ``global_max`` (k,)."""
+    for c in range(len(crops)):
+        layer = crops[c]
+        np.copyto(layer, global_max[c], where=~np.isfinite(layer))
+        layer *= DISTANCE_SCALE
+        layer -= layer.min()
+
+
+def finite_max(image: np.ndarray, region: tuple[slice, slice]) -> float:
+    """Largest finite value of a distance image (only the room region can be finite)."""
+    sub = image[region]
+    finite = sub[np.isfinite(sub)]
+    return float(finite.max()) if finite.size else 0.0
 
 
 class GroundTruthObserver:
@@ -84,7 +105,7 @@ class GroundTruthObserver:
             fill_polygons(static, grid, [np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h),
                                                   (rx - h, ry + h)])], RECEPTACLE)  # fmt: skip
         self.static_overhead = static
-        self._receptacle_images: dict[float, np.ndarray] = {}
+        self._receptacle_maxima: dict[int, float] = {}
 
     def global_maps(self) -> tuple[np.ndarray, np.ndarray]:
         """The overhead and agent maps in the global frame."""
@@ -93,54 +114,40 @@ class GroundTruthObserver:
         overhead = self.static_overhead.copy()
         available = sim.objects.available()
         if len(available):
-            fill_polygons(overhead, grid, list(object_polygons(sim.objects.poses(available))), OBJECT)
+            fill_convex(overhead, grid, object_polygons(sim.objects.poses(available)), OBJECT)
         agents = np.zeros(grid.shape, np.float32)
-        for r in sim.robots:
-            polys = robot_footprint(r.spec, r.pose(), r.carrying)
-            fill_polygons(overhead, grid, polys, robot_group_value(r.group))
-            value = r.type.agent_map_value(r)
-            # max-combine: draw into a scratch layer so overlapping robots keep the larger value
-            layer = fill_polygons(np.zeros(grid.shape, np.float32), grid, polys, value)
-            np.maximum(agents, layer, out=agents)
+        robots = sorted(sim.robots, key=lambda r: r.type.agent_map_value(r))
+        footprints = [robot_footprint(r.spec, r.pose(), r.carrying) for r in robots]
+        # Painting in ascending agent-map value max-combines overlapping footprints without scratch layers.
+        for r, footprint in zip(robots, draw_footprints(grid, footprints), strict=True):
+            footprint(overhead, robot_group_value(r.group))
+            footprint(agents, r.type.agent_map_value(r))
         return overhead, agents
-
-    def _distance_channel(self, image: np.ndarray) -> np.ndarray:
-        finite = np.isfinite(image)
-        out = np.where(finite, image, image[finite].max() if finite.any() else 0.0).astype(np.float32)
-        return out * DISTANCE_SCALE
-
-    def receptacle_distance(self, robot: Robot) -> np.ndarray:
-        planner = self.sim.planner_for(robot)
-        key = id(planner)
-        image = self._receptacle_images.get(key)
-        if image is None:
-            image = self._distance_channel(planner.distance_image(self.sim.layout.receptacle))
-            self._receptacle_images[key] = image
-        return image
 
     def observe(self, robot: Robot) -> np.ndarray:
         """The (C, 96, 96) float32 observation of ``robot`` now."""
         sim = self.sim
         overhead, agents = self.global_maps()
         pose = robot.pose()
-        layers = [overhead, agents]
-        distance_layers = []
-        if sim.has_receptacle:
-            distance_layers.append(self.receptacle_distance(robot))
         planner = sim.planner_for(robot)
-        distance_layers.append(self._distance_channel(planner.distance_image(pose[:2])))
-        stack = np.stack(layers + distance_layers, axis=-1)
-        size = sim.config.action_map_size
-        out = crop(stack, sim.grid.shape, sim.grid.pixels_per_metre, pose, size)
-        obs = np.ascontiguousarray(out.transpose(2, 0, 1))
-        for c in range(len(layers), obs.shape[0]):
-            obs[c] -= obs[c].min()
+        distances = [planner.distance_image(sim.layout.receptacle)] if sim.has_receptacle else []
+        distances.append(planner.distance_image(pose[:2]))
+        region = sim.grid.room_slice
+        maxima = [self._receptacle_max(planner)] if sim.has_receptacle else []
+        maxima.append(finite_max(distances[-1], region))
+        obs = crop([overhead, agents, *distances], sim.grid.shape, sim.grid.pixels_per_metre, pose,
+                   sim.config.action_map_size)  # fmt: skip
+        distance_channels(obs[2:], np.array(maxima))
         return obs
+
+    def _receptacle_max(self, planner) -> float:
+        key = id(planner)
+        if key not in self._receptacle_maxima:
+            image = planner.distance_image(self.sim.layout.receptacle)
+            self._receptacle_maxima[key] = finite_max(image, self.sim.grid.room_slice)
+        return self._receptacle_maxima[key]
 
     def state(self) -> np.ndarray:
         """A (2, H, W) global ground-truth map: overhead and agent channels."""
         overhead, agents = self.global_maps()
         return np.stack([overhead, agents])
-
-
-__all__ = ["OBJECT", "OBSTACLE", "GroundTruthObserver", "ObjectStatus", "channel_names", "crop", "egocentric_affine"]

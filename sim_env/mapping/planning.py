@@ -15,8 +15,9 @@ from itertools import pairwise
 import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from skimage.draw import line
-from skimage.graph import MCP_Geometric
 from skimage.measure import approximate_polygon
 from skimage.morphology import disk
 
@@ -122,7 +123,8 @@ class PathPlanner:
         self._nearest: np.ndarray | None = None
         # Bounded LRU: a long episode asks for thousands of distinct sources (one per decision); frequently used
         # sources such as the receptacle stay, the rest are evicted so memory stays flat.
-        self._cache: OrderedDict[tuple[int, int], tuple[np.ndarray, MCP_Geometric]] = OrderedDict()
+        self._cache: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._grid_graph: csr_matrix | None = None
 
     @property
     def free(self) -> np.ndarray:
@@ -175,30 +177,60 @@ class PathPlanner:
 
     def _pixel_path(self, source: tuple[int, int], target: tuple[int, int]) -> np.ndarray | None:
         """Simplified pixel waypoints (K, 2) from source to target cell, or None when unreachable."""
-        distances, mcp = self._search(source)
+        distances, predecessors = self._search(source)
         if not np.isfinite(distances[target]):
             return None
-        offset = np.array([self._region[0].start, self._region[1].start])
-        dense = np.asarray(mcp.traceback(tuple(np.subtract(target, offset))), dtype=np.intp) + offset
+        rows, cols = self._region
+        width = cols.stop - cols.start
+        node = (target[0] - rows.start) * width + (target[1] - cols.start)
+        chain = [node]
+        while (node := predecessors[node]) >= 0:
+            chain.append(node)
+        flat = np.array(chain[::-1])
+        dense = np.stack([flat // width + rows.start, flat % width + cols.start], axis=1)
         return simplify_pixel_path(dense, self._free)
 
-    def _search(self, source: tuple[int, int]) -> tuple[np.ndarray, MCP_Geometric]:
-        """Distance image and solved MCP for a free source cell, computed once per planner."""
+    def _graph(self) -> csr_matrix:
+        """The 8-connected grid graph of the free cells in the room region (edge lengths 1 and sqrt 2 px)."""
+        if self._grid_graph is None:
+            self._grid_graph = grid_graph(self._free[self._region])
+        return self._grid_graph
+
+    def _search(self, source: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Distance image (m) and predecessors (region-flat) from a free source cell, cached per planner."""
         cached = self._cache.get(source)
         if cached is not None:
             self._cache.move_to_end(source)
             return cached
-        region = self._region
-        # With unit costs, MCP_Geometric's edge cost (length * mean of the two end costs) is exactly the
-        # edge length (1 or sqrt 2 px); inf costs make blocked cells impassable. Only the room region can be
-        # free, and searching it alone is about twice as fast as the padded grid.
-        costs = np.where(self._free[region], 1.0, np.inf)
-        mcp = MCP_Geometric(costs, fully_connected=True)
-        cumulative, _ = mcp.find_costs([(source[0] - region[0].start, source[1] - region[1].start)])
+        rows, cols = self._region
+        width = cols.stop - cols.start
+        node = (source[0] - rows.start) * width + (source[1] - cols.start)
+        # Only the room region can be free; searching it alone is much cheaper than the padded grid.
+        dist, predecessors = dijkstra(self._graph(), directed=False, indices=node, return_predecessors=True)
         distances = np.full(self.grid.shape, np.inf, dtype=np.float32)
-        distances[region] = cumulative / self.grid.pixels_per_metre
+        distances[self._region] = dist.reshape(rows.stop - rows.start, width) / self.grid.pixels_per_metre
         distances.setflags(write=False)
-        self._cache[source] = (distances, mcp)
+        self._cache[source] = (distances, predecessors)
         if len(self._cache) > SEARCH_CACHE_SIZE:
             self._cache.popitem(last=False)
-        return distances, mcp
+        return distances, predecessors
+
+
+def grid_graph(free: np.ndarray) -> csr_matrix:
+    """Sparse 8-connected graph over the True cells of ``free`` (one edge per neighbour pair, use undirected).
+
+    There is no corner-cutting check: a diagonal step needs only its two end cells free (as in the reference).
+    """
+    height, width = free.shape
+    index = np.arange(height * width).reshape(height, width)
+    heads, tails, lengths = [], [], []
+    for di, dj, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
+        j0, j1 = (0, width - dj) if dj >= 0 else (-dj, width)
+        here = (slice(0, height - di), slice(j0, j1))
+        there = (slice(di, height), slice(j0 + dj, j1 + dj))
+        both = free[here] & free[there]
+        heads.append(index[here][both])
+        tails.append(index[there][both])
+        lengths.append(np.full(int(both.sum()), length))
+    n = height * width
+    return csr_matrix((np.concatenate(lengths), (np.concatenate(heads), np.concatenate(tails))), shape=(n, n))

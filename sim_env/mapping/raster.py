@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -20,9 +21,9 @@ def to_cv_points(grid: MapGrid, xy: np.ndarray) -> np.ndarray:
     rows, cols = grid.shape
     ppm = grid.pixels_per_metre
     xy = np.asarray(xy, dtype=np.float64)
-    u = cols / 2 + xy[..., 0] * ppm - 0.5
-    v = rows / 2 - xy[..., 1] * ppm - 0.5
-    return np.round(np.stack([u, v], axis=-1) * _SCALE).astype(np.int32)
+    offset = np.array([cols / 2 - 0.5, rows / 2 - 0.5])
+    flip = np.array([ppm, -ppm], dtype=np.float64)
+    return np.rint((xy * flip + offset) * _SCALE).astype(np.int32)
 
 
 def fill_polygons(image: np.ndarray, grid: MapGrid, polygons: Iterable[np.ndarray], value: float) -> np.ndarray:
@@ -38,36 +39,84 @@ def rasterize_obstacles(grid: MapGrid, polygons: Iterable[np.ndarray]) -> np.nda
     return fill_polygons(np.zeros(grid.shape, np.uint8), grid, polygons, 1)
 
 
+def fill_convex(image: np.ndarray, grid: MapGrid, polygons: np.ndarray, value) -> np.ndarray:
+    """Fill convex world-frame polygons (n, k, 2) in place; converted in one vectorised call."""
+    for pts in to_cv_points(grid, np.asarray(polygons).reshape(-1, *np.shape(polygons)[-2:])):
+        cv2.fillConvexPoly(image, pts, value, lineType=cv2.LINE_8, shift=SHIFT)
+    return image
+
+
 def object_polygons(poses: np.ndarray) -> np.ndarray:
     """(n, 4, 2) footprints of objects from (n, >=4) poses x, y, z, yaw."""
-    poses = np.asarray(poses).reshape(-1, poses.shape[-1] if np.ndim(poses) > 1 else 4)
+    poses = np.asarray(poses).reshape(-1, np.shape(poses)[-1])
     corners = np.array([(-1, -1), (1, -1), (1, 1), (-1, 1)], dtype=float) * OBJECT_HALF
     c, s = np.cos(poses[:, 3]), np.sin(poses[:, 3])
     rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (n, 2, 2)
     return poses[:, None, :2] + np.einsum("nij,kj->nki", rot, corners)
 
 
-def robot_footprint(spec: RobotSpec, pose: tuple[float, float, float], carrying: bool) -> list[np.ndarray]:
-    """Polygons covering a robot (base rectangle, backpack disk as a polygon, and a carried object)."""
+@dataclass(frozen=True)
+class Footprint:
+    """A robot's footprint: convex quadrilaterals (base, and a carried object) plus the backpack disk."""
+
+    quads: np.ndarray  # (m, 4, 2) world xy
+    disk_center: tuple[float, float]
+    disk_radius: float
+
+    def polygons(self, disk_vertices: int = 24) -> list[np.ndarray]:
+        """The footprint as plain polygons (the disk approximated), for drawing at other scales."""
+        a = np.linspace(0, 2 * math.pi, disk_vertices, endpoint=False)
+        disk = np.stack([self.disk_center[0] + self.disk_radius * np.cos(a),
+                         self.disk_center[1] + self.disk_radius * np.sin(a)], axis=1)  # fmt: skip
+        return [*self.quads, disk]
+
+
+def robot_footprint(spec: RobotSpec, pose: tuple[float, float, float], carrying: bool) -> Footprint:
+    """The region a robot covers (reference §5.6): base rectangle, backpack disk, and a carried object."""
     x, y, h = pose
-    fwd = np.array([math.cos(h), math.sin(h)])
-    left = np.array([-math.sin(h), math.cos(h)])
-    origin = np.array([x, y])
-
-    def frame(points: np.ndarray) -> np.ndarray:
-        return origin + points[:, :1] * fwd + points[:, 1:] * left
-
-    rect = np.array([(BACKPACK_OFFSET, -HALF_WIDTH), (BACKPACK_OFFSET + spec.base_length, -HALF_WIDTH),
-                     (BACKPACK_OFFSET + spec.base_length, HALF_WIDTH), (BACKPACK_OFFSET, HALF_WIDTH)])  # fmt: skip
-    angles = np.linspace(0, 2 * math.pi, 24, endpoint=False)
-    disk = np.stack([BACKPACK_OFFSET + BACKPACK_RADIUS * np.cos(angles), BACKPACK_RADIUS * np.sin(angles)], axis=1)
-    polys = [frame(rect), frame(disk)]
+    c, s = math.cos(h), math.sin(h)
+    front = BACKPACK_OFFSET + spec.base_length
+    local = [[(BACKPACK_OFFSET, -HALF_WIDTH), (front, -HALF_WIDTH), (front, HALF_WIDTH), (BACKPACK_OFFSET, HALF_WIDTH)]]
     if carrying:
         cf = spec.carry_forward
-        cube = np.array([(cf - OBJECT_HALF, -OBJECT_HALF), (cf + OBJECT_HALF, -OBJECT_HALF),
-                         (cf + OBJECT_HALF, OBJECT_HALF), (cf - OBJECT_HALF, OBJECT_HALF)])  # fmt: skip
-        polys.append(frame(cube))
-    return polys
+        local.append([(cf - OBJECT_HALF, -OBJECT_HALF), (cf + OBJECT_HALF, -OBJECT_HALF),
+                      (cf + OBJECT_HALF, OBJECT_HALF), (cf - OBJECT_HALF, OBJECT_HALF)])  # fmt: skip
+    pts = np.asarray(local)
+    quads = np.stack([x + pts[..., 0] * c - pts[..., 1] * s, y + pts[..., 0] * s + pts[..., 1] * c], axis=-1)
+    return Footprint(quads, (x + BACKPACK_OFFSET * c, y + BACKPACK_OFFSET * s), BACKPACK_RADIUS)
+
+
+def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
+    """Painters for several footprints, with every coordinate converted in two vectorised calls.
+
+    Returns one callable per footprint, ``paint(image, value)``, that fills it in place.
+    """
+    if not footprints:
+        return []
+    quads = to_cv_points(grid, np.concatenate([f.quads for f in footprints]))
+    centers = to_cv_points(grid, np.array([f.disk_center for f in footprints]))
+    counts = np.cumsum([0] + [len(f.quads) for f in footprints])
+    scale = grid.pixels_per_metre * (1 << SHIFT)
+
+    def painter(k: int):
+        own_quads = quads[counts[k] : counts[k + 1]]
+        center = (int(centers[k, 0]), int(centers[k, 1]))
+        radius = round(footprints[k].disk_radius * scale)
+
+        def paint(image: np.ndarray, value) -> np.ndarray:
+            for pts in own_quads:
+                cv2.fillConvexPoly(image, pts, value, lineType=cv2.LINE_8, shift=SHIFT)
+            cv2.circle(image, center, radius, value, thickness=-1, lineType=cv2.LINE_8, shift=SHIFT)
+            return image
+
+        return paint
+
+    return [painter(k) for k in range(len(footprints))]
+
+
+def draw_footprint(image: np.ndarray, grid: MapGrid, footprint: Footprint, value) -> np.ndarray:
+    """Fill one robot footprint into ``image`` in place."""
+    return draw_footprints(grid, [footprint])[0](image, value)
 
 
 def draw_polyline(image: np.ndarray, grid: MapGrid, path: np.ndarray, color, thickness: int = 1) -> None:

@@ -71,7 +71,7 @@ class MotionController:
 
     def __init__(self, body, collision_check):
         self.body = body
-        self._collision_check = collision_check  # () -> (obstacle: bool, robot: bool)
+        self._collision_check = collision_check  # (x, y) -> (obstacle: bool, robot: bool)
         self.plan: Plan | None = None
 
     def start(self, plan: Plan) -> None:
@@ -97,7 +97,7 @@ class MotionController:
             not_moving = (not driving and not turning) or self.turn_streak > MAX_TURN_STREAK
             # Contacts in the first 5 mm are ignored so a robot can turn away from a wall it starts against.
             if not_moving or math.hypot(x - self.start_xy[0], y - self.start_xy[1]) > COLLISION_GATE:
-                obstacle, robot = self._collision_check()
+                obstacle, robot = self._collision_check(x, y)
                 if robot:
                     return EndReason.ROBOT_COLLISION
                 if obstacle:

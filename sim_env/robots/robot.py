@@ -72,8 +72,8 @@ class Robot:
     def pose(self) -> tuple[float, float, float]:
         return self.body.pose()
 
-    def _check_collisions(self) -> tuple[bool, bool]:
-        return self.sim.classify_contacts(self)
+    def _check_collisions(self, x: float, y: float) -> tuple[bool, bool]:
+        return self.sim.classify_contacts(self, x, y)
 
     # -- macro-actions ---------------------------------------------------------------------------------------
     def begin(self, channel: int, row: int, col: int) -> None:

@@ -107,6 +107,12 @@ class World:
         """Ids of the bodies touching ``body`` now."""
         return {c[2] for c in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
 
+    def bodies_near(self, x: float, y: float, reach: float) -> set[int]:
+        """Bodies whose broadphase bounding boxes overlap a box of half-size ``reach`` around (x, y)."""
+        found = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15),
+                                        physicsClientId=self.client)  # fmt: skip
+        return {b for b, _ in found} if found else set()
+
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
         return np.array([p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in bodies]).reshape(-1, 3)
