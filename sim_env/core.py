@@ -33,8 +33,9 @@ OBJECT_TOO_HIGH = 0.1 + 0.49 * 2 * OBJECT_HALF  # sitting on top of an obstacle
 OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the floor
 OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
 CARRY_REACH = 0.1  # a carried object's far corner from the robot origin
-# Contact points are reported up to Bullet's contact-breaking threshold (0.02 m) from the surfaces.
-CONTACT_MARGIN = 0.03
+# Slack for the end-effector body, which pokes 0.6 mm past the radius; the broadphase boxes of other bodies
+# already carry Bullet's 0.02 m contact margin, so the query stays conservative.
+CONTACT_MARGIN = 0.005
 # Named random streams (STYLE §6): adding draws to one never shifts another.
 STREAMS = ("layout", "placement", "throw")
 
@@ -174,11 +175,13 @@ class Simulation:
         start = self.objects.poses(tracked)[:, :2] if (pushers and self.has_receptacle) else None
         ticks = 0
         robots = self.robots
-        while all(r.state is not RobotState.IDLE for r in robots):
-            self.world.step()
+        step = self.world.step
+        busy = all(r.state is not RobotState.IDLE for r in robots)
+        while busy:
+            step()
             ticks += 1
             for r in robots:
-                r.tick()
+                busy &= r.tick()
         self.ticks += ticks
         self._process_objects(tracked, start)
         self._select_ready()
@@ -196,29 +199,38 @@ class Simulation:
         return StepOutcome(ticks, terminated, truncated and not terminated)
 
     def _process_objects(self, tracked: np.ndarray, start: np.ndarray | None) -> None:
+        """After the ticks: repair objects stuck in or on obstacles, credit pushers, gather objects in the receptacle.
+
+        Each object is credited to the robot closest to it (reference §4 step 5); only pushing robots earn from
+        this: the distance an object moved toward the receptacle and its success reward.
+        """
         available = self.objects.available()
         if len(available) == 0:
             return
         poses = self.objects.poses(available)
-        for row, k in enumerate(available):
-            z = poses[row, 2]
-            if z > OBJECT_TOO_HIGH or z < OBJECT_TOO_LOW:
-                self._respawn_object(k)
+        stuck = (poses[:, 2] > OBJECT_TOO_HIGH) | (poses[:, 2] < OBJECT_TOO_LOW)
+        for k in available[stuck]:
+            self._respawn_object(int(k))  # repaired objects are skipped this step
         if not self.has_receptacle:
             return
+        available, xy = available[~stuck], poses[~stuck, :2]
         robot_xy = np.array([r.pose()[:2] for r in self.robots])
-        start_of = {} if start is None else {int(k): start[i] for i, k in enumerate(tracked)}
-        for row, k in enumerate(available):
-            if self.objects.status[k] != ObjectStatus.AVAILABLE:
-                continue
-            xy = poses[row, :2]
-            closest = self.robots[int(np.argmin(np.hypot(*(robot_xy - xy).T)))]
-            credited = closest.type.credited_for_nearby_objects
-            if credited and int(k) in start_of:
-                decrease = self.distance_decrease(closest, start_of[int(k)], xy)
-                closest.rewards.add("partial", partial_reward(decrease, self.config.rewards))
-            if in_receptacle(xy, self.layout.receptacle):
-                self.gather_object(int(k), closest, rewarded=credited)
+        closest = np.argmin(np.linalg.norm(xy[:, None, :] - robot_xy[None], axis=-1), axis=1)
+        if start is not None:
+            start_row = {int(k): i for i, k in enumerate(tracked)}
+            for index in np.unique(closest):
+                robot = self.robots[int(index)]
+                if not robot.type.credited_for_nearby_objects:
+                    continue
+                rows = [i for i in np.flatnonzero(closest == index) if int(available[i]) in start_row]
+                if rows:
+                    before = start[[start_row[int(available[i])] for i in rows]]
+                    decrease = self.distance_decreases(robot, before, xy[rows]).sum()
+                    robot.rewards.add("partial", partial_reward(float(decrease), self.config.rewards))
+        inside = in_receptacle(xy, self.layout.receptacle)
+        for i in np.flatnonzero(inside):
+            robot = self.robots[int(closest[i])]
+            self.gather_object(int(available[i]), robot, rewarded=robot.type.credited_for_nearby_objects)
 
     def place_object(self, k: int, xy: tuple[float, float], yaw: float = 0.0) -> None:
         """Put available object ``k`` on the floor at a pose (for scenarios and tests)."""
@@ -244,18 +256,21 @@ class Simulation:
 
     def receptacle_distance(self, robot: Robot, xy) -> float:
         """Shortest-path distance (m) from ``xy`` to the receptacle on the robot's map; inf when unreachable."""
-        planner = self.planner_for(robot)
-        image = planner.distance_image(self.layout.receptacle)
-        return float(image[planner.snap(xy)])
+        return float(self.planner_for(robot).distances_to(self.layout.receptacle, np.asarray(xy)[None])[0])
 
     def distance_decrease(self, robot: Robot, before, after) -> float:
         """How much closer (m) an object moved to the receptacle; 0 when either end is unreachable."""
+        return float(self.distance_decreases(robot, np.asarray(before)[None], np.asarray(after)[None])[0])
+
+    def distance_decreases(self, robot: Robot, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+        """Vectorised :meth:`distance_decrease` over (n, 2) start and end points."""
         if not self.has_receptacle or not robot.type.earns_partial_rewards:
-            return 0.0
-        d0, d1 = self.receptacle_distance(robot, before), self.receptacle_distance(robot, after)
-        if not (math.isfinite(d0) and math.isfinite(d1)):
-            return 0.0  # deliberate fix: the reference's -1/96 m for unreachable cells made spurious rewards
-        return d0 - d1
+            return np.zeros(len(before))
+        planner = self.planner_for(robot)
+        d0 = planner.distances_to(self.layout.receptacle, before)
+        d1 = planner.distances_to(self.layout.receptacle, after)
+        # Deliberate fix: the reference's -1/96 m for unreachable cells made spurious partial rewards.
+        return np.where(np.isfinite(d0) & np.isfinite(d1), d0 - d1, 0.0)
 
     def in_receptacle(self, xy) -> bool:
         return self.has_receptacle and bool(in_receptacle(xy, self.layout.receptacle))
@@ -315,8 +330,10 @@ class Simulation:
         reach = (CARRY_REACH if robot.carrying else robot.spec.radius) + CONTACT_MARGIN
         obstacles = self.world.obstacle_ids
         owner = self.body_owner
-        near = self.world.bodies_near(x, y, reach)
-        if not any(b in obstacles or ((o := owner.get(b)) is not None and o is not robot) for b in near):
+        for body, _ in self.world.overlapping(x, y, reach):
+            if body in obstacles or ((o := owner.get(body)) is not None and o is not robot):
+                break
+        else:
             return False, False
         obstacle = other = False
         for body in robot.collision_bodies:

@@ -18,7 +18,6 @@ from scipy.ndimage import distance_transform_edt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from skimage.draw import line
-from skimage.measure import approximate_polygon
 from skimage.morphology import disk
 
 from sim_env.errors import SimEnvError
@@ -82,7 +81,9 @@ def simplify_pixel_path(dense: np.ndarray, free: np.ndarray) -> np.ndarray:
     """
     if len(dense) < 3:
         return dense
-    simplified = approximate_polygon(dense, SIMPLIFY_TOLERANCE_PX)
+    # OpenCV's Douglas-Peucker (the same algorithm as skimage's approximate_polygon, hundreds of times faster).
+    simplified = cv2.approxPolyDP(dense.reshape(-1, 1, 2).astype(np.int32), SIMPLIFY_TOLERANCE_PX, False)
+    simplified = simplified.reshape(-1, 2)
     # The simplified vertices are a subsequence of the (self-avoiding) dense path: recover their indices.
     cols = free.shape[1]
     dense_lin = dense[:, 0] * cols + dense[:, 1]
@@ -138,13 +139,22 @@ class PathPlanner:
 
     def snap(self, xy: XY) -> tuple[int, int]:
         """Pixel (i, j) of the free c-space cell nearest to the cell holding xy."""
+        i, j = self.snap_many(xy)
+        return int(i), int(j)
+
+    def snap_many(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`snap`: (i, j) index arrays of the nearest free cells of points (..., 2)."""
         if self._nearest is None:
             if not self._free.any():
                 raise NoFreeSpaceError("the configuration space has no free cell")
             # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
             self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
         i, j = self.grid.world_to_pixel(xy)
-        return int(self._nearest[0, i, j]), int(self._nearest[1, i, j])
+        return self._nearest[0, i, j], self._nearest[1, i, j]
+
+    def distances_to(self, source_xy: XY, points: np.ndarray) -> np.ndarray:
+        """Shortest-path metres from the snapped source to each snapped point (n, 2); inf when unreachable."""
+        return self.distance_image(source_xy)[self.snap_many(np.asarray(points, dtype=np.float64))]
 
     def distance_image(self, source_xy: XY) -> np.ndarray:
         """Read-only float32 (rows, cols) shortest-path distances in metres from the snapped source.

@@ -29,7 +29,7 @@ class RobotBody:
     def __init__(self, world: World, spec: RobotSpec, xy: tuple[float, float], heading: float):
         self.world = world
         self.spec = spec
-        cid = world.client
+        cid = self._client = world.client
         bl = spec.base_length
         shapes = [
             (p.GEOM_CYLINDER, dict(radius=BACKPACK_RADIUS, height=HEIGHT), (BACKPACK_OFFSET, 0, HEIGHT / 2)),
@@ -85,14 +85,15 @@ class RobotBody:
         self.drive_to(xy[0], xy[1], heading)
 
     def pose(self) -> tuple[float, float, float]:
-        return self.world.pose2d(self.body_id)
+        """(x, y, heading); called every tick, so it is inlined rather than going through the world."""
+        (x, y, _), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self._client)
+        return x, y, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
     def drive_to(self, x: float, y: float, heading: float) -> None:
         """Move the constraint target; the body follows under the 10 N force limit."""
-        p.changeConstraint(
-            self.constraint_id, jointChildPivot=(x, y, 0.0), jointChildFrameOrientation=yaw_quaternion(heading),
-            maxForce=CONSTRAINT_MAX_FORCE, physicsClientId=self.world.client,
-        )  # fmt: skip
+        half = 0.5 * heading
+        p.changeConstraint(self.constraint_id, (x, y, 0.0), (0.0, 0.0, math.sin(half), math.cos(half)),
+                           CONSTRAINT_MAX_FORCE, physicsClientId=self._client)  # fmt: skip
 
     @property
     def bodies(self) -> tuple[int, ...]:

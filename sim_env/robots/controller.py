@@ -19,6 +19,7 @@ TURNED_THRESHOLD = math.radians(1.0)
 MAX_TURN_STREAK = 100
 COLLISION_GATE = 0.005
 MAX_ACTION_TICKS = 3200
+TWO_PI = 2 * math.pi
 
 
 def wrap_angle(a: float) -> float:
@@ -76,6 +77,11 @@ class MotionController:
 
     def start(self, plan: Plan) -> None:
         self.plan = plan
+        # Plain Python floats: indexing numpy arrays element by element is slow on this per-tick path.
+        self._waypoints = [(float(wx), float(wy)) for wx, wy in plan.waypoints]
+        self._headings = [float(h) for h in plan.headings]
+        self._target = (float(plan.target[0]), float(plan.target[1]))
+        self._standoff = float(plan.standoff)
         self.index = 1
         self.ticks = 0
         self.turn_streak = 0
@@ -85,7 +91,6 @@ class MotionController:
 
     def tick(self) -> EndReason | None:
         """Advance one physics tick; returns why the move ended, or None while it goes on."""
-        plan = self.plan
         self.ticks += 1
         x, y, h = self.body.pose()
         prev = self.prev
@@ -107,30 +112,31 @@ class MotionController:
             if not_moving:
                 # A stalled robot counts its waypoint as reached, even when blocked (reference §3.3).
                 self.index += 1
-                if self.index >= len(plan.waypoints):
+                if self.index >= len(self._waypoints):
                     return EndReason.REACHED
         self._command(x, y, h)
         return None
 
     def _command(self, x: float, y: float, h: float) -> None:
-        plan = self.plan
-        wx, wy = plan.waypoints[self.index]
-        err = wrap_angle(plan.headings[self.index] - h)
-        if abs(err) > TURN_STEP:
-            self.body.drive_to(x, y, h + math.copysign(TURN_STEP, err))
+        wx, wy = self._waypoints[self.index]
+        wh = self._headings[self.index]
+        err = (wh - h + math.pi) % TWO_PI - math.pi
+        if err > TURN_STEP or err < -TURN_STEP:
+            self.body.drive_to(x, y, h + (TURN_STEP if err > 0 else -TURN_STEP))
             return
-        dist = math.hypot(wx - x, wy - y)
+        dx, dy = wx - x, wy - y
+        dist = math.hypot(dx, dy)
         if dist < WAYPOINT_TOLERANCE:
-            self.body.drive_to(wx, wy, plan.headings[self.index])
+            self.body.drive_to(wx, wy, wh)
             return
-        tx, ty = plan.target
-        forward = math.hypot(tx - x, ty - y) - plan.standoff >= 0
-        bearing = math.atan2(wy - y, wx - x)
-        heading = bearing if forward else wrap_angle(bearing + math.pi)
+        tx, ty = self._target
+        bearing = math.atan2(dy, dx)
+        if math.hypot(tx - x, ty - y) < self._standoff:  # closer than the standoff: back up, still facing it
+            bearing = (bearing + TWO_PI) % TWO_PI - math.pi
         step = DRIVE_STEP / dist
-        self.body.drive_to(x + (wx - x) * step, y + (wy - y) * step, heading)
+        self.body.drive_to(x + dx * step, y + dy * step, bearing)
 
     def distance_to_final(self) -> float:
         x, y, _ = self.body.pose()
-        fx, fy = self.plan.waypoints[-1]
+        fx, fy = self._waypoints[-1]
         return math.hypot(fx - x, fy - y)

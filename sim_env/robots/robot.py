@@ -54,7 +54,6 @@ class Robot:
         self.objects_this_action = 0
         self.rewards = RewardAccumulator()
         self.intention = np.full((0, 2), np.nan, dtype=np.float32)
-        self.travelled: list[tuple[float, float]] = []
         self.stats = {"objects": 0, "obstacle_collisions": 0, "robot_collisions": 0, "reward": 0.0}
 
     # -- bodies ----------------------------------------------------------------------------------------------
@@ -93,23 +92,19 @@ class Robot:
         # The broadcast intention: where the robot will drive, ending at the selected point (not its stop pose).
         self.intention = np.vstack([waypoints[:-1], np.asarray(target)[None]]).astype(np.float32)
         self.intention[0] = (x, y)
-        self.travelled = [(x, y)]
         self.controller.start(self.plan)
         self.state = RobotState.MOVING
         self.action_ticks = 0
         self.objects_this_action = 0
 
-    def tick(self) -> None:
-        """One control step after a physics tick."""
+    def tick(self) -> bool:
+        """One control step after a physics tick; returns whether the robot is still busy."""
         self.action_ticks += 1
         self.ticks_since_decision += 1
         if self.action_ticks % MAP_CAPTURE_PERIOD == 0:
             self.sim.on_periodic_capture(self)
         if self.state is RobotState.MOVING:
-            index_before = self.controller.index
             reason = self.controller.tick()
-            if self.controller.index != index_before:
-                self.travelled.append(tuple(self.plan.waypoints[index_before]))
             if reason is not None:
                 self._end_move(reason)
         elif self.state is RobotState.MANIPULATING:
@@ -117,6 +112,7 @@ class Robot:
             if self.manipulation_ticks <= 0:
                 self.type.on_manipulation_done(self, self.sim)
                 self.state = RobotState.IDLE
+        return self.state is not RobotState.IDLE
 
     def _end_move(self, reason: EndReason) -> None:
         weights = self.sim.config.rewards

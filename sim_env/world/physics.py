@@ -107,11 +107,11 @@ class World:
         """Ids of the bodies touching ``body`` now."""
         return {c[2] for c in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
 
-    def bodies_near(self, x: float, y: float, reach: float) -> set[int]:
-        """Bodies whose broadphase bounding boxes overlap a box of half-size ``reach`` around (x, y)."""
+    def overlapping(self, x: float, y: float, reach: float) -> tuple[tuple[int, int], ...]:
+        """(body, link) pairs whose broadphase boxes overlap a box of half-size ``reach`` around (x, y)."""
         found = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15),
                                         physicsClientId=self.client)  # fmt: skip
-        return {b for b, _ in found} if found else set()
+        return found or ()
 
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
