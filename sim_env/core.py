@@ -324,22 +324,26 @@ class Simulation:
     def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
         """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).
 
-        A cheap broadphase query around the robot comes first; only when an obstacle or another robot's body is
-        near are the robot's contact points read (most ticks in open space need no contact query at all).
+        A cheap broadphase query around the robot finds the obstacles and other robots' bodies that could touch
+        it; only those pairs are asked for contact points (the floor's many contacts are never read).
         """
         reach = (CARRY_REACH if robot.carrying else robot.spec.radius) + CONTACT_MARGIN
         obstacles = self.world.obstacle_ids
         owner = self.body_owner
+        candidates = []
         for body, _ in self.world.overlapping(x, y, reach):
-            if body in obstacles or ((o := owner.get(body)) is not None and o is not robot):
-                break
-        else:
-            return False, False
+            if body in obstacles:
+                candidates.append((body, True))
+            elif (o := owner.get(body)) is not None and o is not robot:
+                candidates.append((body, False))
         obstacle = other = False
-        for body in robot.collision_bodies:
-            for touched in self.world.contact_bodies(body):
-                if touched in obstacles:
-                    obstacle = True
-                elif (o := owner.get(touched)) is not None and o is not robot:
-                    other = True
+        if candidates:
+            touching = self.world.touching
+            for own in robot.collision_bodies:
+                for body, is_obstacle in candidates:
+                    if touching(own, body):
+                        if is_obstacle:
+                            obstacle = True
+                        else:
+                            other = True
         return obstacle, other

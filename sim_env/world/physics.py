@@ -107,6 +107,10 @@ class World:
         """Ids of the bodies touching ``body`` now."""
         return {c[2] for c in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
 
+    def touching(self, a: int, b: int) -> bool:
+        """Whether bodies ``a`` and ``b`` had contact points in the last tick."""
+        return bool(p.getContactPoints(a, b, physicsClientId=self.client))
+
     def overlapping(self, x: float, y: float, reach: float) -> tuple[tuple[int, int], ...]:
         """(body, link) pairs whose broadphase boxes overlap a box of half-size ``reach`` around (x, y)."""
         found = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15),
