@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import pybullet as p
 
 from sim_env.actions import unravel_action
 from sim_env.config import EnvConfig
@@ -32,10 +33,6 @@ SETTLE_THRESHOLD = 0.0005
 OBJECT_TOO_HIGH = 0.1 + 0.49 * 2 * OBJECT_HALF  # sitting on top of an obstacle
 OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the floor
 OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
-CARRY_REACH = 0.1  # a carried object's far corner from the robot origin
-# Slack for the end-effector body, which pokes 0.6 mm past the radius; the broadphase boxes of other bodies
-# already carry Bullet's 0.02 m contact margin, so the query stays conservative.
-CONTACT_MARGIN = 0.005
 # Named random streams (STYLE §6): adding draws to one never shifts another.
 STREAMS = ("layout", "placement", "throw")
 
@@ -325,25 +322,30 @@ class Simulation:
         """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).
 
         A cheap broadphase query around the robot finds the obstacles and other robots' bodies that could touch
-        it; only those pairs are asked for contact points (the floor's many contacts are never read).
+        it; only those pairs are asked for contact points (the floor's many contacts are never read). This runs
+        every tick for every moving robot, hence the direct pybullet calls.
         """
-        reach = (CARRY_REACH if robot.carrying else robot.spec.radius) + CONTACT_MARGIN
+        reach = robot.carry_reach if robot.carrying else robot.reach
+        cid = self.world.client
+        near = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15), physicsClientId=cid)
+        if not near:
+            return False, False
         obstacles = self.world.obstacle_ids
         owner = self.body_owner
-        candidates = []
-        for body, _ in self.world.overlapping(x, y, reach):
-            if body in obstacles:
-                candidates.append((body, True))
-            elif (o := owner.get(body)) is not None and o is not robot:
-                candidates.append((body, False))
         obstacle = other = False
-        if candidates:
-            touching = self.world.touching
-            for own in robot.collision_bodies:
-                for body, is_obstacle in candidates:
-                    if touching(own, body):
-                        if is_obstacle:
-                            obstacle = True
-                        else:
-                            other = True
+        own = None
+        for body, _ in near:
+            if body in obstacles:
+                kind = 1
+            elif (o := owner.get(body)) is not None and o is not robot:
+                kind = 2
+            else:
+                continue
+            if own is None:
+                own = robot.collision_bodies
+            if any(p.getContactPoints(b, body, physicsClientId=cid) for b in own):
+                if kind == 1:
+                    obstacle = True
+                else:
+                    other = True
         return obstacle, other

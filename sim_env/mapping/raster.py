@@ -75,15 +75,14 @@ def robot_footprint(spec: RobotSpec, pose: tuple[float, float, float], carrying:
     """The region a robot covers (reference §5.6): base rectangle, backpack disk, and a carried object."""
     x, y, h = pose
     c, s = math.cos(h), math.sin(h)
-    front = BACKPACK_OFFSET + spec.base_length
-    local = [[(BACKPACK_OFFSET, -HALF_WIDTH), (front, -HALF_WIDTH), (front, HALF_WIDTH), (BACKPACK_OFFSET, HALF_WIDTH)]]
+    back, front = BACKPACK_OFFSET, BACKPACK_OFFSET + spec.base_length
+    local = [(back, -HALF_WIDTH), (front, -HALF_WIDTH), (front, HALF_WIDTH), (back, HALF_WIDTH)]
     if carrying:
-        cf = spec.carry_forward
-        local.append([(cf - OBJECT_HALF, -OBJECT_HALF), (cf + OBJECT_HALF, -OBJECT_HALF),
-                      (cf + OBJECT_HALF, OBJECT_HALF), (cf - OBJECT_HALF, OBJECT_HALF)])  # fmt: skip
-    pts = np.asarray(local)
-    quads = np.stack([x + pts[..., 0] * c - pts[..., 1] * s, y + pts[..., 0] * s + pts[..., 1] * c], axis=-1)
-    return Footprint(quads, (x + BACKPACK_OFFSET * c, y + BACKPACK_OFFSET * s), BACKPACK_RADIUS)
+        near, far = spec.carry_forward - OBJECT_HALF, spec.carry_forward + OBJECT_HALF
+        local += [(near, -OBJECT_HALF), (far, -OBJECT_HALF), (far, OBJECT_HALF), (near, OBJECT_HALF)]
+    # Plain floats: a handful of points is cheaper without numpy until the final array.
+    quads = np.array([(x + u * c - v * s, y + u * s + v * c) for u, v in local]).reshape(-1, 4, 2)
+    return Footprint(quads, (x + back * c, y + back * s), BACKPACK_RADIUS)
 
 
 def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
@@ -94,19 +93,20 @@ def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
     if not footprints:
         return []
     quads = to_cv_points(grid, np.concatenate([f.quads for f in footprints]))
-    centers = to_cv_points(grid, np.array([f.disk_center for f in footprints]))
-    counts = np.cumsum([0] + [len(f.quads) for f in footprints])
+    centers = to_cv_points(grid, np.array([f.disk_center for f in footprints])).tolist()
+    counts = np.cumsum([0] + [len(f.quads) for f in footprints]).tolist()
     scale = grid.pixels_per_metre * (1 << SHIFT)
+    fill, circle = cv2.fillConvexPoly, cv2.circle
 
     def painter(k: int):
         own_quads = quads[counts[k] : counts[k + 1]]
-        center = (int(centers[k, 0]), int(centers[k, 1]))
+        center = tuple(centers[k])
         radius = round(footprints[k].disk_radius * scale)
 
         def paint(image: np.ndarray, value) -> np.ndarray:
             for pts in own_quads:
-                cv2.fillConvexPoly(image, pts, value, lineType=cv2.LINE_8, shift=SHIFT)
-            cv2.circle(image, center, radius, value, thickness=-1, lineType=cv2.LINE_8, shift=SHIFT)
+                fill(image, pts, value, cv2.LINE_8, SHIFT)
+            circle(image, center, radius, value, -1, cv2.LINE_8, SHIFT)
             return image
 
         return paint

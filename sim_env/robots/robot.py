@@ -18,6 +18,10 @@ if TYPE_CHECKING:
     from sim_env.robots.types import RobotType
 
 MAP_CAPTURE_PERIOD = 200  # ticks between map updates during an action (reference §3.3)
+CARRY_REACH = 0.1  # a carried object's far corner from the robot origin
+# Slack for the end-effector body, which pokes 0.6 mm past the radius; the broadphase boxes of other bodies
+# already carry Bullet's 0.02 m contact margin, so the query stays conservative.
+CONTACT_MARGIN = 0.005
 
 
 class RobotState(str, Enum):
@@ -37,6 +41,9 @@ class Robot:
         self.group = group
         self.type = rtype
         self.spec = rtype.spec
+        # Half-sizes of the broadphase box that the per-tick contact check queries (see Simulation).
+        self.reach = rtype.spec.radius + CONTACT_MARGIN
+        self.carry_reach = CARRY_REACH + CONTACT_MARGIN
         self.body = RobotBody(sim.world, rtype.spec, xy, heading)
         self.controller = MotionController(self.body, self._check_collisions)
         self.state = RobotState.IDLE

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 
 import numpy as np
@@ -38,14 +39,12 @@ class ObjectSet:
     def poses(self, indices: np.ndarray | None = None) -> np.ndarray:
         """(n, 4) array of x, y, z, yaw."""
         cid = self.world.client
-        idx = range(len(self.ids)) if indices is None else indices
-        out = np.empty((len(idx), 4))
-        for row, k in enumerate(idx):
-            pos, orn = p.getBasePositionAndOrientation(self.ids[k], physicsClientId=cid)
-            out[row, :3] = pos
-            x, y, z, w = orn
-            out[row, 3] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        return out
+        ids = self.ids
+        rows = []
+        for k in range(len(ids)) if indices is None else indices:
+            (x, y, z), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(ids[k], physicsClientId=cid)
+            rows.append((x, y, z, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))))
+        return np.array(rows, dtype=np.float64).reshape(-1, 4)
 
     def remove(self, k: int) -> None:
         self.status[k] = ObjectStatus.REMOVED

@@ -107,16 +107,6 @@ class World:
         """Ids of the bodies touching ``body`` now."""
         return {c[2] for c in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
 
-    def touching(self, a: int, b: int) -> bool:
-        """Whether bodies ``a`` and ``b`` had contact points in the last tick."""
-        return bool(p.getContactPoints(a, b, physicsClientId=self.client))
-
-    def overlapping(self, x: float, y: float, reach: float) -> tuple[tuple[int, int], ...]:
-        """(body, link) pairs whose broadphase boxes overlap a box of half-size ``reach`` around (x, y)."""
-        found = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15),
-                                        physicsClientId=self.client)  # fmt: skip
-        return found or ()
-
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
         return np.array([p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in bodies]).reshape(-1, 3)
