@@ -1,6 +1,6 @@
 """The README's main job until the learner lands: one seeded random-action episode, saved as a GIF with statistics.
 
-    python -m sim_env.demo --team lifting_4 --layout small_empty --seed 0
+python -m sim_env.demo --team lifting_4 --layout small_empty --seed 0
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ import numpy as np
 
 from sim_env.errors import MissingDependencyError
 from sim_env.layouts.base import RECEPTACLE_SIZE
-from sim_env.mapping.raster import SHIFT, draw_polyline, fill_polygons, object_polygons, robot_footprint, to_cv_points
+from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons, robot_footprint, to_cv_points
 from sim_env.robots.robot import RobotState
 
 if TYPE_CHECKING:
@@ -116,4 +116,4 @@ class Renderer:
             self._figure = None
 
 
-__all__ = ["Renderer", "draw_polyline", "scene_frame"]
+__all__ = ["Renderer", "scene_frame"]

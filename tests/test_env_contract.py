@@ -183,3 +183,44 @@ def test_all_objects_removed_terminates():
     obs, rew, term, trunc, infos = e.step({"rescue_0": sim_env.actions.action_for_target(robot.pose(), (0.15, 0.0), 1)})
     assert term["rescue_0"] and not trunc["rescue_0"]
     assert rew["rescue_0"] == 1.0
+
+
+def test_objects_on_top_of_an_obstacle_are_respawned_on_the_floor():
+    e = sim_env.parallel_env(team="lifting_1", layout="small_divider")
+    e.reset(seed=0)
+    sim = e.sim
+    divider = sim.layout.dividers[0]
+    sim.world.teleport(sim.objects.ids[0], (divider.center[0], divider.center[1], 0.1 + 0.022))
+    sim.world.step()
+    e.step({"lifting_0": 48 * 96 + 48})
+    x, y, z = sim.objects.poses([0])[0, :3]
+    assert z < 0.03
+    assert sim.is_available(0)
+    assert abs(x - divider.center[0]) > 0.02 or abs(y - divider.center[1]) > 0.09
+
+
+def test_placement_that_cannot_succeed_raises_a_named_error():
+    e = sim_env.parallel_env(team="lifting_8_pushing_8_throwing_8", layout="small_divider")
+    with pytest.raises(sim_env.PlacementError, match="after 1000 attempts"):
+        e.reset(seed=0)
+
+
+@pytest.mark.slow
+def test_memory_stays_flat_over_many_resets():
+    import resource
+
+    e = sim_env.parallel_env(team="lifting_2_throwing_2", layout="large_doors")
+    rng = np.random.default_rng(0)
+
+    def cycle(n):
+        for _ in range(n):
+            e.reset()
+            for _ in range(3):
+                e.step(random_actions(e, rng))
+
+    e.reset(seed=0)
+    cycle(100)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    cycle(1000)
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert (after - before) / 1024 < 20, f"peak RSS grew by {(after - before) / 1024:.1f} MiB over 1000 resets"

@@ -112,15 +112,3 @@ def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
         return paint
 
     return [painter(k) for k in range(len(footprints))]
-
-
-def draw_footprint(image: np.ndarray, grid: MapGrid, footprint: Footprint, value) -> np.ndarray:
-    """Fill one robot footprint into ``image`` in place."""
-    return draw_footprints(grid, [footprint])[0](image, value)
-
-
-def draw_polyline(image: np.ndarray, grid: MapGrid, path: np.ndarray, color, thickness: int = 1) -> None:
-    """Draw a world-frame polyline (for pictures, not for observations)."""
-    pts = to_cv_points(grid, np.asarray(path)[~np.isnan(np.asarray(path)).any(axis=1)])
-    if len(pts) >= 2:
-        cv2.polylines(image, [pts], False, color, thickness, lineType=cv2.LINE_AA, shift=SHIFT)

@@ -26,11 +26,6 @@ def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
-def quaternion_yaw(q: tuple[float, float, float, float]) -> float:
-    x, y, z, w = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 class World:
     """Owns a PyBullet client in DIRECT mode (or GUI) with the reference's default physics settings."""
 
@@ -94,18 +89,9 @@ class World:
     def position(self, body: int) -> tuple[float, float, float]:
         return p.getBasePositionAndOrientation(body, physicsClientId=self.client)[0]
 
-    def pose2d(self, body: int) -> tuple[float, float, float]:
-        """(x, y, heading) of a body's base frame."""
-        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
-        return pos[0], pos[1], quaternion_yaw(orn)
-
     def teleport(self, body: int, xyz: tuple[float, float, float], yaw: float = 0.0) -> None:
         p.resetBasePositionAndOrientation(body, xyz, yaw_quaternion(yaw), physicsClientId=self.client)
         p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
-
-    def contact_bodies(self, body: int) -> set[int]:
-        """Ids of the bodies touching ``body`` now."""
-        return {c[2] for c in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
 
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
@@ -118,4 +104,4 @@ def _prism_indices() -> list[int]:
     return [0, 4, 2, 1, 3, 5, 0, 2, 3, 0, 3, 1, 2, 4, 5, 2, 5, 3, 4, 0, 1, 4, 1, 5]
 
 
-__all__ = ["OBJECT_MASS", "OBJECT_SIZE", "REMOVED_POSITION", "World", "quaternion_yaw", "yaw_quaternion"]
+__all__ = ["OBJECT_MASS", "OBJECT_SIZE", "REMOVED_POSITION", "World", "yaw_quaternion"]
