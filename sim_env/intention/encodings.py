@@ -1,0 +1,114 @@
+"""Intention encodings (reference §5.7, §5.8): pure functions of (paths, grid) -> global float32 maps.
+
+The maps are drawn in the global frame of a :class:`~sim_env.mapping.grid.MapGrid` and cropped like every other
+channel. ``thickness`` follows the reference: lines are grey-dilated by a disk of radius ``thickness - 1`` (the
+default 2 gives the 3 x 3 plus shape, so lines come out 3 px wide).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from skimage.draw import line as bresenham
+from skimage.morphology import disk
+
+from sim_env.mapping.grid import MapGrid
+
+NONSPATIAL_SCALE = 0.025
+
+
+@lru_cache(maxsize=8)
+def _kernel(radius: int) -> np.ndarray:
+    return disk(radius).astype(np.uint8)
+
+
+def _thicken(image: np.ndarray, thickness: int) -> np.ndarray:
+    if thickness <= 1:
+        return image
+    return cv2.dilate(image, _kernel(thickness - 1))
+
+
+def _pixels(grid: MapGrid, points: np.ndarray) -> np.ndarray:
+    i, j = grid.world_to_pixel(np.asarray(points, dtype=np.float64))
+    return np.stack([np.atleast_1d(i), np.atleast_1d(j)], axis=1)
+
+
+def _ramp_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float, constant: float | None) -> None:
+    """Rasterise one path: a Bresenham line per segment, values falling 1 per metre (``scale``) along the path.
+
+    Each segment's last pixel is left to the next segment (except on the last one); pixels are max-combined.
+    With ``constant`` the whole path gets that value instead (the binary encoding).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    pixels = _pixels(grid, path)
+    seg_lengths = np.linalg.norm(np.diff(path, axis=0), axis=1) * scale
+    start = np.concatenate([[0.0], np.cumsum(seg_lengths)])
+    last = len(path) - 2
+    for k in range(len(path) - 1):
+        rr, cc = bresenham(*pixels[k], *pixels[k + 1])
+        if constant is None:
+            values = np.linspace(1.0 - start[k], 1.0 - start[k + 1], len(rr))
+        else:
+            values = np.full(len(rr), constant)
+        if k != last:
+            rr, cc, values = rr[:-1], cc[:-1], values[:-1]
+        np.maximum.at(image, (rr, cc), np.clip(values, 0.0, 1.0).astype(np.float32))
+
+
+def ramp_map(paths: Sequence[np.ndarray], grid: MapGrid, scale: float = 1.0, thickness: int = 2) -> np.ndarray:
+    """The method's spatial intention map: 1 at each sender, minus ``scale`` per metre along its path, clipped at 0."""
+    image = np.zeros(grid.shape, np.float32)
+    for path in paths:
+        _ramp_into(image, grid, path, scale, None)
+    return _thicken(image, thickness)
+
+
+def binary_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thickness: int = 2) -> np.ndarray:
+    """The same paths at a constant value."""
+    image = np.zeros(grid.shape, np.float32)
+    for path in paths:
+        _ramp_into(image, grid, path, 1.0, value)
+    return _thicken(image, thickness)
+
+
+def line_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thickness: int = 2) -> np.ndarray:
+    """A straight line from each sender to its selected point, ignoring the path in between."""
+    return binary_map([np.asarray(p)[[0, -1]] for p in paths], grid, value, thickness)
+
+
+def circle_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thickness: int = 2) -> np.ndarray:
+    """A dot at each sender's selected point (a 5-pixel cross with the default thickness); no path."""
+    image = np.zeros(grid.shape, np.float32)
+    if len(paths):
+        pix = _pixels(grid, np.array([np.asarray(p)[-1] for p in paths]))
+        image[pix[:, 0], pix[:, 1]] = value
+    return _thicken(image, thickness)
+
+
+def spatial_channels(targets: Sequence[np.ndarray | None], grid: MapGrid, thickness: int = 2) -> list[np.ndarray]:
+    """One map per other agent (closest first): a dot at its selected point, or all zeros when it is idle."""
+    return [circle_map([] if t is None else [np.asarray(t)[None]], grid, 1.0, thickness) for t in targets]
+
+
+def nonspatial_values(pose: tuple[float, float, float], targets: Sequence[np.ndarray | None],
+                      scale: float = NONSPATIAL_SCALE) -> np.ndarray:  # fmt: skip
+    """(2 * n,) constants: each other agent's selected point in the receiver's frame (right, forward) x ``scale``.
+
+    Idle agents give (0, 0).
+    """
+    x, y, h = pose
+    out = np.zeros(2 * len(targets), np.float32)
+    for k, t in enumerate(targets):
+        if t is None:
+            continue
+        dx, dy = float(t[0]) - x, float(t[1]) - y
+        d = np.hypot(dx, dy)
+        theta = h - np.arctan2(dy, dx)
+        out[2 * k], out[2 * k + 1] = scale * d * np.sin(theta), scale * d * np.cos(theta)
+    return out
+
+
+PATH_ENCODINGS = {"ramp": ramp_map, "binary": binary_map, "line": line_map, "circle": circle_map}
