@@ -23,7 +23,7 @@ from sim_env.errors import (
     SimEnvError,
     UnknownNameError,
 )
-from sim_env.experiments import available_experiments, experiment_names, experiment_settings
+from sim_env.experiments import experiment_names, experiment_settings
 from sim_env.layouts import LAYOUTS
 from sim_env.pettingzoo_env import SpatialIntentionParallelEnv
 from sim_env.robots.types import ROBOT_TYPES
@@ -39,14 +39,14 @@ def parallel_env(experiment: str | None = None, *, render_mode: str | None = Non
     settings: dict[str, Any] = {}
     if experiment is not None:
         settings = experiment_settings(experiment)
-        variant = settings.pop("variant")
-        if experiment not in available_experiments():
-            raise InvalidConfigError(
-                f"experiment {experiment!r} uses the {variant!r} observation variant, which this version does not "
-                f"implement yet; available now: {', '.join(available_experiments())}"
-            )
+        settings.pop("variant")
     settings.update(kwargs)
     return SpatialIntentionParallelEnv(make_config(**settings), render_mode=render_mode)
+
+
+def experiments() -> tuple[str, ...]:
+    """The paper's 91 experiment names (``<team>-<layout>-<variant>``), each accepted by :func:`parallel_env`."""
+    return experiment_names()
 
 
 def env(experiment: str | None = None, **kwargs: Any):
@@ -90,9 +90,9 @@ __all__ = [
     "SpatialIntentionParallelEnv",
     "UnknownNameError",
     "__version__",
-    "available_experiments",
     "env",
     "experiment_names",
     "experiment_settings",
+    "experiments",
     "parallel_env",
 ]

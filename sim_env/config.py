@@ -13,7 +13,8 @@ from sim_env.robots.types import ROBOT_TYPES
 from sim_env.tasks.rewards import RewardWeights
 
 TASKS = ("foraging", "rescue")
-INTENTIONS = ("none",)
+INTENTIONS = ("none", "ramp", "binary", "line", "circle")
+INTENTION_CHANNELS = ("spatial", "nonspatial")
 MAX_GROUPS = 4
 MAX_ROBOTS_PER_GROUP = 8
 
@@ -67,7 +68,13 @@ class EnvConfig:
             group values painted into the overhead map.
         layout: one of the six room layouts.
         task: ``foraging`` (objects into the top-right receptacle) or ``rescue`` (no receptacle).
-        intention: how other agents' intended paths enter the observation; ``none`` until intention maps land.
+        intention: how the other agents' broadcast paths enter the observation as a map: ``ramp`` (the paper's
+            method), ``binary``, ``line``, ``circle`` or ``none``.
+        intention_channels: the paper's baselines: ``spatial`` (one dot map per other agent, closest first) or
+            ``nonspatial`` (two constant channels per other agent with its target's offset); None for neither.
+        history: add a map of the path the other agents have already travelled in their current actions.
+        predicted_intention: leave the intention map out of the observation and return the ground-truth ramp map
+            as ``infos[agent]["intention_target"]``, the supervision target of a predicting network.
         partial_observations: build each agent's map from its own camera (not implemented yet: ground truth).
         inactivity_cutoff_per_robot: decisions per robot without any object removed before the episode truncates.
         max_cycles: optional hard limit on env steps (decision events), as a truncation.
@@ -78,6 +85,9 @@ class EnvConfig:
     layout: str = "small_empty"
     task: str = "foraging"
     intention: str = "none"
+    intention_channels: str | None = None
+    history: bool = False
+    predicted_intention: bool = False
     partial_observations: bool = False
     inactivity_cutoff_per_robot: int = 100
     max_cycles: int | None = None
@@ -92,8 +102,15 @@ class EnvConfig:
             raise UnknownNameError("task", self.task, TASKS)
         if self.intention not in INTENTIONS:
             raise UnknownNameError("intention", self.intention, INTENTIONS)
-        if not isinstance(self.partial_observations, bool):
-            raise TypeError(f"partial_observations must be a bool, not {self.partial_observations!r}")
+        if self.intention_channels is not None and self.intention_channels not in INTENTION_CHANNELS:
+            raise UnknownNameError("intention_channels value", self.intention_channels, INTENTION_CHANNELS)
+        for flag in ("partial_observations", "history", "predicted_intention"):
+            if not isinstance(getattr(self, flag), bool):
+                raise TypeError(f"{flag} must be a bool, not {getattr(self, flag)!r}")
+        if self.predicted_intention and self.intention not in ("none", "ramp"):
+            raise InvalidConfigError(
+                f"predicted_intention predicts the ramp map; it cannot be combined with intention={self.intention!r}"
+            )
         if self.partial_observations:
             raise InvalidConfigError(
                 "partial_observations=True (camera mapping) is not implemented yet; use partial_observations=False"

@@ -16,6 +16,7 @@ import pybullet as p
 from sim_env.actions import unravel_action
 from sim_env.config import EnvConfig
 from sim_env.errors import PlacementError
+from sim_env.intention.broadcast import Broadcast
 from sim_env.layouts import LAYOUTS, LayoutGeometry, in_receptacle
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.planning import PathPlanner
@@ -247,6 +248,10 @@ class Simulation:
             planner = PathPlanner(self.grid, self.occupancy, radius, HALF_WIDTH)
             self._planners[radius] = planner
         return planner
+
+    def broadcasts(self) -> dict[int, Broadcast]:
+        """The latest broadcast of every agent still executing its action, by agent index (idle agents: none)."""
+        return {r.index: Broadcast(r.index, r.intention) for r in self.robots if r.state is not RobotState.IDLE}
 
     def on_periodic_capture(self, robot: Robot) -> None:
         """Hook for the camera map update every 200 ticks; ground-truth maps need no update."""

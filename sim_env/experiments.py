@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim_env.config import EXPERIMENT_PATTERN, INTENTIONS, parse_team
+from sim_env.config import EXPERIMENT_PATTERN, parse_team
 from sim_env.errors import UnknownNameError
 
 ALL_LAYOUTS = ("small_empty", "small_divider", "large_empty", "large_doors", "large_tunnels", "large_rooms")
@@ -68,17 +68,11 @@ def experiment_settings(name: str) -> dict:
         "layout": layout,
         "task": "rescue" if team.startswith("rescue") else "foraging",
         "intention": v.intention,
+        "intention_channels": v.intention_channels,
+        "history": v.history,
+        "predicted_intention": v.predicted,
         "variant": variant,
     }
-
-
-def available_experiments() -> tuple[str, ...]:
-    """The experiment names whose observation features this version of the env implements."""
-    return tuple(n for n in _NAMES if _supported(VARIANTS[n.split("-")[2]]))
-
-
-def _supported(v: Variant) -> bool:
-    return v.intention in INTENTIONS and v.intention_channels is None and not v.history and not v.predicted
 
 
 _NAMES = experiment_names()

@@ -11,9 +11,13 @@ spatial action map and drives there along a shortest path, optionally ending wit
 others (channel 1: move, then lift / drop, throw or rescue). Row 0 is ahead of the robot; it sits at the centre.
 
 ## Observation Space
-``Box(0, 1, (C_obs, 96, 96), float32)``, channel-first, egocentric (the agent at the centre facing up); the channel
-order is ``env.channel_names(agent)``: overhead map, agent map, shortest-path distance to the receptacle (foraging
-only) and shortest-path distance from the agent.
+``Box(low, high, (C_obs, 96, 96), float32)``, channel-first, egocentric (the agent at the centre facing up); the
+channel order is ``env.channel_names(agent)``: overhead map, agent map, shortest-path distance to the receptacle
+(foraging only), shortest-path distance from the agent, then the intention inputs the config asks for: a history
+map, the spatial intention map (``intention="ramp"``, the paper's method, or ``binary`` / ``line`` / ``circle``), and
+the baselines' per-agent channels (``intention_channels="spatial"`` or ``"nonspatial"``). Values lie in [0, 1]
+(the non-spatial channels in [-1, 1]). With ``predicted_intention=True`` the intention map is left out and returned as
+``infos[agent]["intention_target"]`` (96 x 96), the target of a predicting network.
 
 ## Rewards
 Named terms (``infos[agent]["reward_terms"]``): success +1 per object gathered or rescued, partial 2.0 x the decrease
@@ -30,11 +34,12 @@ Terminated when every object is removed. Truncated after 100 decisions per robot
 removed (the inactivity cutoff), or after ``max_cycles`` steps if given.
 
 ## Arguments
-``team``, ``layout``, ``task``, ``intention``, ``partial_observations``, ``inactivity_cutoff_per_robot``,
-``max_cycles``, ``rewards``, ``render_mode``; or a paper experiment name as the first argument.
+``team``, ``layout``, ``task``, ``intention``, ``intention_channels``, ``history``, ``predicted_intention``,
+``partial_observations``, ``inactivity_cutoff_per_robot``, ``max_cycles``, ``rewards``, ``render_mode``; or a
+paper experiment name as the first argument.
 
 ## Version History
-- v0: initial release (ground-truth observations).
+- v0: initial release (ground-truth observations, intention inputs).
 """
 
 from __future__ import annotations
@@ -80,7 +85,11 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         self._index = {name: i for i, name in enumerate(self.possible_agents)}
         self._channels = self.observer.names
         size = config.action_map_size
-        self._obs_space = gymnasium.spaces.Box(0.0, 1.0, (len(self._channels), size, size), np.float32)
+        shape = (len(self._channels), size, size)
+        low = np.zeros(shape, np.float32)
+        low[[i for i, n in enumerate(self._channels) if n.endswith(("_right", "_forward"))]] = -1.0
+        self._obs_space = gymnasium.spaces.Box(low, np.ones(shape, np.float32), shape, np.float32)
+        self._predicted = config.predicted_intention
         self._action_spaces = {
             name: gymnasium.spaces.Discrete(self.sim.types[group].spec.action_channels * size * size)
             for name, group in zip(self.possible_agents, self._groups(), strict=True)
@@ -121,7 +130,9 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         self._steps = 0
         # Every agent starts with its real first observation (the reference maps all robots at reset), so the
         # first decisions of the others are not made on blanks.
-        self._observations = {r.name: self.observer.observe(r) for r in self.sim.robots}
+        self._observations, self._targets = {}, {}
+        for r in self.sim.robots:
+            self._observations[r.name], self._targets[r.name] = self.observer.observe(r)
         return self._copy_observations(), self._infos(dict.fromkeys(self.agents, self._zero_terms()))
 
     def step(self, actions: dict[str, Any]):
@@ -183,7 +194,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
     def _refresh_ready_observation(self) -> None:
         ready = self.sim.ready
         if ready is not None:
-            self._observations[ready.name] = self.observer.observe(ready)
+            self._observations[ready.name], self._targets[ready.name] = self.observer.observe(ready)
 
     def _copy_observations(self) -> dict[str, np.ndarray]:
         # Copies: observations never share memory between steps or agents.
@@ -210,6 +221,8 @@ class SpatialIntentionParallelEnv(ParallelEnv):
                 "agent_stats": dict(r.stats),
                 "team": dict(team),
             }
+            if self._predicted:
+                infos[r.name]["intention_target"] = self._targets[r.name].copy()
         return infos
 
     # -- extras ----------------------------------------------------------------------------------------------

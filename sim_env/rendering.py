@@ -116,4 +116,33 @@ class Renderer:
             self._figure = None
 
 
-__all__ = ["Renderer", "scene_frame"]
+
+
+def observation_image(observation: np.ndarray, names: tuple[str, ...], scale: int = 3, columns: int = 5) -> np.ndarray:
+    """One agent's observation as a labelled RGB uint8 grid of its channels (as in the paper's figures).
+
+    Each channel is shown with a perceptual colour map over its documented range ([0, 1]; [-1, 1] for the
+    non-spatial channels); the agent sits at the centre of every tile, facing up.
+    """
+    observation = np.asarray(observation, dtype=np.float32)
+    if observation.ndim != 3 or observation.shape[0] != len(names):
+        raise ValueError(f"observation of shape {observation.shape} does not match {len(names)} channel names")
+    tiles = []
+    for layer, name in zip(observation, names, strict=True):
+        low = -1.0 if name.endswith(("_right", "_forward")) else 0.0
+        norm = np.clip((layer - low) / (1.0 - low), 0.0, 1.0)
+        tile = cv2.applyColorMap((norm * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)[..., ::-1]
+        tile = cv2.resize(tile, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+        label = np.full((22, tile.shape[1], 3), 255, np.uint8)
+        cv2.putText(label, name, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.append(np.vstack([label, tile]))
+    blank = np.full_like(tiles[0], 255)
+    rows = []
+    for start in range(0, len(tiles), columns):
+        row = tiles[start : start + columns]
+        row += [blank] * (columns - len(row)) if len(tiles) > columns else []
+        rows.append(np.hstack(row))
+    return np.ascontiguousarray(np.vstack(rows))
+
+
+__all__ = ["Renderer", "observation_image", "scene_frame"]

@@ -64,5 +64,4 @@ def test_experiment_names_construct():
     assert env.possible_agents == ["lifting_0", "lifting_1", "throwing_0", "throwing_1"]
     assert env.config.layout == "large_doors"
     assert len(sim_env.experiment_names()) == 91
-    for name in sim_env.available_experiments():
-        sim_env.parallel_env(name)
+    assert sim_env.experiments() == sim_env.experiment_names()

@@ -4,7 +4,9 @@ Channel order is declared once, by name (:func:`channel_names`). Values (referen
 - ``overhead``: 0 unknown, 1/8 floor, 2/8 obstacle, 3/8 receptacle, 4/8 object, (5 + g)/8 a robot of group g;
 - ``agents``: robot footprints, 1.0 (0.5 for a lifting robot that is not carrying; carrying extends the footprint);
 - ``receptacle_distance``: 0.25 x shortest-path metres to the receptacle, minus the crop's minimum (foraging only);
-- ``agent_distance``: 0.25 x shortest-path metres from the agent, minus the crop's minimum.
+- ``agent_distance``: 0.25 x shortest-path metres from the agent, minus the crop's minimum;
+- then the intention inputs of :class:`~sim_env.intention.channels.IntentionInputs`: ``history``, ``intention``
+  and the baseline ``intention_slot_*`` channels (values in [0, 1], the non-spatial ones in [-1, 1]).
 """
 
 from __future__ import annotations
@@ -15,9 +17,11 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from sim_env.intention.channels import IntentionInputs, Sender
 from sim_env.mapping.raster import draw_footprints, fill_convex, fill_polygons, object_polygons, robot_footprint
 
 if TYPE_CHECKING:
+    from sim_env.config import EnvConfig
     from sim_env.core import Simulation
     from sim_env.robots.robot import Robot
 
@@ -29,13 +33,23 @@ def robot_group_value(group: int) -> float:
     return (5 + group) / 8
 
 
-def channel_names(has_receptacle: bool) -> tuple[str, ...]:
-    """The observation channels in order, for a task with or without a receptacle."""
+def scene_channel_names(has_receptacle: bool) -> tuple[str, ...]:
+    """The scene channels in order, for a task with or without a receptacle."""
     names = ["overhead", "agents"]
     if has_receptacle:
         names.append("receptacle_distance")
     names.append("agent_distance")
     return tuple(names)
+
+
+def intention_inputs(config: EnvConfig) -> IntentionInputs:
+    return IntentionInputs(config.intention, config.intention_channels, config.history, config.predicted_intention,
+                           config.num_robots - 1)  # fmt: skip
+
+
+def channel_names(config: EnvConfig) -> tuple[str, ...]:
+    """Every observation channel of an env with this config, in order."""
+    return scene_channel_names(config.task == "foraging") + intention_inputs(config).names()
 
 
 def egocentric_affine(grid_shape: tuple[int, int], ppm: int, pose: tuple[float, float, float], size: int) -> np.ndarray:
@@ -89,7 +103,9 @@ class GroundTruthObserver:
 
     def __init__(self, sim: Simulation):
         self.sim = sim
-        self.names = channel_names(sim.has_receptacle)
+        self.intentions = intention_inputs(sim.config)
+        self.names = channel_names(sim.config)
+        self.num_scene = len(scene_channel_names(sim.has_receptacle))
 
     def reset(self) -> None:
         sim = self.sim
@@ -124,21 +140,45 @@ class GroundTruthObserver:
             footprint(agents, r.type.agent_map_value(r))
         return overhead, agents
 
-    def observe(self, robot: Robot) -> np.ndarray:
-        """The (C, 96, 96) float32 observation of ``robot`` now."""
+    def senders(self, robot: Robot) -> list[Sender]:
+        """The other agents as ``robot`` sees them, closest first: observed positions and latest broadcasts."""
+        x, y, _ = robot.pose()
+        broadcasts = self.sim.broadcasts()
+        others = []
+        for r in self.sim.robots:
+            if r is robot:
+                continue
+            ox, oy, _ = r.pose()
+            b = broadcasts.get(r.index)
+            others.append((math.hypot(ox - x, oy - y), r.index, Sender((ox, oy), None if b is None else b.path)))
+        return [s for _, _, s in sorted(others, key=lambda t: t[:2])]
+
+    def observe(self, robot: Robot) -> tuple[np.ndarray, np.ndarray | None]:
+        """The (C, 96, 96) float32 observation of ``robot`` now, and the intention target (predicted variants)."""
         sim = self.sim
+        grid = sim.grid
         overhead, agents = self.global_maps()
         pose = robot.pose()
         planner = sim.planner_for(robot)
         distances = [planner.distance_image(sim.layout.receptacle)] if sim.has_receptacle else []
         distances.append(planner.distance_image(pose[:2]))
-        region = sim.grid.room_slice
         maxima = [self._receptacle_max(planner)] if sim.has_receptacle else []
-        maxima.append(finite_max(distances[-1], region))
-        obs = crop([overhead, agents, *distances], sim.grid.shape, sim.grid.pixels_per_metre, pose,
-                   sim.config.action_map_size)  # fmt: skip
-        distance_channels(obs[2:], np.array(maxima))
-        return obs
+        maxima.append(finite_max(distances[-1], grid.room_slice))
+        layers = [overhead, agents, *distances]
+        senders = self.senders(robot) if self.intentions.names() or self.intentions.predicted else []
+        layers += self.intentions.maps(senders, grid)
+        if self.intentions.predicted:
+            layers.append(self.intentions.target(senders, grid))
+        size = sim.config.action_map_size
+        stack = crop(layers, grid.shape, grid.pixels_per_metre, pose, size)
+        distance_channels(stack[2 : self.num_scene], np.array(maxima))
+        target = None
+        if self.intentions.predicted:
+            stack, target = stack[:-1], stack[-1].copy()
+        constants = self.intentions.constants(pose, senders)
+        if len(constants):
+            stack = np.concatenate([stack, np.broadcast_to(constants[:, None, None], (len(constants), size, size))])
+        return np.ascontiguousarray(stack), target
 
     def _receptacle_max(self, planner) -> float:
         key = id(planner)
