@@ -15,6 +15,7 @@ from sim_env.tasks.rewards import RewardWeights
 TASKS = ("foraging", "rescue")
 INTENTIONS = ("none", "ramp", "binary", "line", "circle")
 INTENTION_CHANNELS = ("spatial", "nonspatial")
+CAMERA_NAMES = ("render",)
 MAX_GROUPS = 4
 MAX_ROBOTS_PER_GROUP = 8
 
@@ -75,7 +76,10 @@ class EnvConfig:
         history: add a map of the path the other agents have already travelled in their current actions.
         predicted_intention: leave the intention map out of the observation and return the ground-truth ramp map
             as ``infos[agent]["intention_target"]``, the supervision target of a predicting network.
-        partial_observations: build each agent's map from its own camera (not implemented yet: ground truth).
+        partial_observations: build each agent's map from its own forward-facing RGB-D camera (the paper's setting);
+            False gives every agent the ground-truth map.
+        camera: how a capture is produced when ``partial_observations`` is on: ``render`` (PyBullet rendering at the
+            reference's 277 x 156).
         inactivity_cutoff_per_robot: decisions per robot without any object removed before the episode truncates.
         max_cycles: optional hard limit on env steps (decision events), as a truncation.
         rewards: weights of the named reward terms.
@@ -89,6 +93,7 @@ class EnvConfig:
     history: bool = False
     predicted_intention: bool = False
     partial_observations: bool = False
+    camera: str = "render"
     inactivity_cutoff_per_robot: int = 100
     max_cycles: int | None = None
     rewards: RewardWeights = field(default_factory=RewardWeights)
@@ -111,10 +116,8 @@ class EnvConfig:
             raise InvalidConfigError(
                 f"predicted_intention predicts the ramp map; it cannot be combined with intention={self.intention!r}"
             )
-        if self.partial_observations:
-            raise InvalidConfigError(
-                "partial_observations=True (camera mapping) is not implemented yet; use partial_observations=False"
-            )
+        if self.camera not in CAMERA_NAMES:
+            raise UnknownNameError("camera", self.camera, CAMERA_NAMES)
         rescue = [n == "rescue" for n, _ in self.team]
         if self.task == "rescue" and not all(rescue):
             raise InvalidConfigError(f"the rescue task needs a team of rescue robots only, got {team_name(self.team)}")

@@ -18,11 +18,13 @@ from sim_env.config import EnvConfig
 from sim_env.errors import PlacementError
 from sim_env.intention.broadcast import Broadcast
 from sim_env.layouts import LAYOUTS, LayoutGeometry, in_receptacle
+from sim_env.mapping.agent_map import CameraMap, GroundTruthMap
+from sim_env.mapping.camera import CAMERAS, CameraSpec, ClassTable
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.planning import PathPlanner
-from sim_env.mapping.raster import rasterize_obstacles
+from sim_env.mapping.raster import rasterize_obstacles, rasterize_overhead
 from sim_env.robots.robot import Robot, RobotState
-from sim_env.robots.spec import HALF_WIDTH, OBJECT_HALF
+from sim_env.robots.spec import OBJECT_HALF
 from sim_env.robots.types import ROBOT_TYPES
 from sim_env.tasks.rewards import partial_reward, success_reward
 from sim_env.world.objects import ObjectSet, ObjectStatus
@@ -76,7 +78,6 @@ class Simulation:
         self.grid = MapGrid(self.layout.room_length, self.layout.room_width, self.config.pixels_per_metre)
         self.world.build_room(self.layout)
         self.occupancy = rasterize_obstacles(self.grid, self.layout.obstacle_polygons())
-        self._planners: dict[float, PathPlanner] = {}
         self._obstacle_polys = [np.asarray(p, np.float32) for p in self.layout.obstacle_polygons(include_walls=False)]
 
         object_xy = [self._sample_object_xy() for _ in range(self.layout.num_objects)]
@@ -99,6 +100,7 @@ class Simulation:
                 self.robots.append(robot)
                 index += 1
         self._settle()
+        self._build_maps()
 
         self.ready: Robot | None = None
         self.decisions = 0
@@ -183,6 +185,8 @@ class Simulation:
         self.ticks += ticks
         self._process_objects(tracked, start)
         self._select_ready()
+        if self.ready is not None:
+            self.capture(self.ready)  # the deciding robot looks before it chooses (reference §4 step 6)
         if any(r.objects_this_action for r in robots):
             self.inactivity = 0
         else:
@@ -240,21 +244,40 @@ class Simulation:
         self.world.teleport(self.objects.ids[k], (xy[0], xy[1], OBJECT_HALF), yaw)
 
     # -- services for robots and tasks -----------------------------------------------------------------------
+    def _build_maps(self) -> None:
+        """Every robot's own map: the ground truth, or empty and filled by its camera (first capture now)."""
+        config = self.config
+        if not config.partial_observations:
+            static = rasterize_overhead(self.grid, self.layout)
+            planners: dict[float, PathPlanner] = {}
+            self.maps = [
+                GroundTruthMap(self.grid, self.occupancy, static, planners, r.spec.radius) for r in self.robots
+            ]
+            self.camera = None
+            return
+        self.maps = [CameraMap(self.grid, r.spec.radius) for r in self.robots]
+        self.camera = CAMERAS[config.camera](CameraSpec(), self.world.client)
+        self.classes = ClassTable(self.world.floor_id, self.world.obstacle_ids, self.world.receptacle_id,
+                                  self.objects.ids)  # fmt: skip
+        for robot in self.robots:
+            self.capture(robot)
+
+    def capture(self, robot: Robot) -> None:
+        """Update the robot's own map from its camera (nothing to do with ground-truth maps)."""
+        if self.camera is not None:
+            self.maps[robot.index].integrate(self.camera.capture(robot.pose(), self.classes))
+
     def planner_for(self, robot: Robot) -> PathPlanner:
-        """The planner on this robot's own map (ground truth for now, shared by robots of the same radius)."""
-        radius = robot.spec.radius
-        planner = self._planners.get(radius)
-        if planner is None:
-            planner = PathPlanner(self.grid, self.occupancy, radius, HALF_WIDTH)
-            self._planners[radius] = planner
-        return planner
+        """The planner on this robot's own map."""
+        return self.maps[robot.index].planner
 
     def broadcasts(self) -> dict[int, Broadcast]:
         """The latest broadcast of every agent still executing its action, by agent index (idle agents: none)."""
         return {r.index: Broadcast(r.index, r.intention) for r in self.robots if r.state is not RobotState.IDLE}
 
     def on_periodic_capture(self, robot: Robot) -> None:
-        """Hook for the camera map update every 200 ticks; ground-truth maps need no update."""
+        """Every 200 ticks of an action the robot looks again (reference §3.3)."""
+        self.capture(robot)
 
     def receptacle_distance(self, robot: Robot, xy) -> float:
         """Shortest-path distance (m) from ``xy`` to the receptacle on the robot's map; inf when unreachable."""

@@ -53,7 +53,7 @@ from pettingzoo import ParallelEnv
 from sim_env.config import EnvConfig
 from sim_env.core import Simulation
 from sim_env.errors import ActionTypeError, EpisodeOverError, InvalidActionError
-from sim_env.mapping.observation import GroundTruthObserver
+from sim_env.mapping.observation import Observer
 from sim_env.rendering import Renderer
 from sim_env.robots.robot import RobotState
 from sim_env.tasks.rewards import REWARD_TERMS
@@ -79,7 +79,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         self.max_cycles = config.max_cycles
         self.sim = Simulation(config)
-        self.observer = GroundTruthObserver(self.sim)
+        self.observer = Observer(self.sim)
         self.possible_agents = list(self.sim.names)
         self.agents: list[str] = []
         self._index = {name: i for i, name in enumerate(self.possible_agents)}

@@ -116,8 +116,6 @@ class Renderer:
             self._figure = None
 
 
-
-
 def observation_image(observation: np.ndarray, names: tuple[str, ...], scale: int = 3, columns: int = 5) -> np.ndarray:
     """One agent's observation as a labelled RGB uint8 grid of its channels (as in the paper's figures).
 

@@ -65,3 +65,9 @@ def test_experiment_names_construct():
     assert env.config.layout == "large_doors"
     assert len(sim_env.experiment_names()) == 91
     assert sim_env.experiments() == sim_env.experiment_names()
+
+
+@pytest.mark.parametrize("layout", ["small_divider", "large_rooms"])
+def test_parallel_api_with_camera_observations(layout):
+    env = sim_env.parallel_env("lifting_2_throwing_2-large_empty-ours", layout=layout, partial_observations=True)
+    parallel_api_test(env, num_cycles=10)

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from sim_env.intention.channels import IntentionInputs, Sender
-from sim_env.mapping.raster import draw_footprints, fill_convex, fill_polygons, object_polygons, robot_footprint
+from sim_env.mapping.raster import draw_footprints, fill_convex, object_polygons, rasterize_overhead, robot_footprint
 
 if TYPE_CHECKING:
     from sim_env.config import EnvConfig
@@ -98,8 +98,8 @@ def finite_max(image: np.ndarray, region: tuple[slice, slice]) -> float:
     return float(finite.max()) if finite.size else 0.0
 
 
-class GroundTruthObserver:
-    """Builds observations from the true scene (``partial_observations=False``)."""
+class Observer:
+    """Builds each agent's observation from its own map (ground truth or camera-built) and the observed agents."""
 
     def __init__(self, sim: Simulation):
         self.sim = sim
@@ -108,29 +108,29 @@ class GroundTruthObserver:
         self.num_scene = len(scene_channel_names(sim.has_receptacle))
 
     def reset(self) -> None:
-        sim = self.sim
-        grid = sim.grid
-        static = np.zeros(grid.shape, np.float32)
-        room = sim.layout.room
-        fill_polygons(static, grid, [np.array([(room.xmin, room.ymin), (room.xmax, room.ymin),
-                                              (room.xmax, room.ymax), (room.xmin, room.ymax)])], FLOOR)  # fmt: skip
-        fill_polygons(static, grid, sim.layout.obstacle_polygons(), OBSTACLE)
-        if sim.has_receptacle:
-            rx, ry = sim.layout.receptacle
-            h = 0.075
-            fill_polygons(static, grid, [np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h),
-                                                  (rx - h, ry + h)])], RECEPTACLE)  # fmt: skip
-        self.static_overhead = static
+        self.static_overhead = rasterize_overhead(self.sim.grid, self.sim.layout)
         self._receptacle_maxima: dict[int, float] = {}
 
-    def global_maps(self) -> tuple[np.ndarray, np.ndarray]:
-        """The overhead and agent maps in the global frame."""
+    def true_overhead(self) -> np.ndarray:
+        """The ground-truth overhead classes without robots: static layout plus the available objects."""
         sim = self.sim
-        grid = sim.grid
         overhead = self.static_overhead.copy()
         available = sim.objects.available()
         if len(available):
-            fill_convex(overhead, grid, object_polygons(sim.objects.poses(available)), OBJECT)
+            fill_convex(overhead, sim.grid, object_polygons(sim.objects.poses(available)), OBJECT)
+        return overhead
+
+    def global_maps(self, robot: Robot | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The overhead and agent maps in the global frame, as ``robot`` knows them (None: the ground truth).
+
+        Agents are painted from their true poses, including the robot itself (as in the paper).
+        """
+        sim = self.sim
+        grid = sim.grid
+        if robot is None or sim.camera is None:
+            overhead = self.true_overhead()
+        else:
+            overhead = sim.maps[robot.index].overhead.copy()
         agents = np.zeros(grid.shape, np.float32)
         robots = sorted(sim.robots, key=lambda r: r.type.agent_map_value(r))
         footprints = [robot_footprint(r.spec, r.pose(), r.carrying) for r in robots]
@@ -157,7 +157,7 @@ class GroundTruthObserver:
         """The (C, 96, 96) float32 observation of ``robot`` now, and the intention target (predicted variants)."""
         sim = self.sim
         grid = sim.grid
-        overhead, agents = self.global_maps()
+        overhead, agents = self.global_maps(robot)
         pose = robot.pose()
         planner = sim.planner_for(robot)
         distances = [planner.distance_image(sim.layout.receptacle)] if sim.has_receptacle else []

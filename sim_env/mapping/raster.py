@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from sim_env.layouts.base import RECEPTACLE_SIZE
 from sim_env.mapping.grid import MapGrid
 from sim_env.robots.spec import BACKPACK_OFFSET, BACKPACK_RADIUS, HALF_WIDTH, OBJECT_HALF, RobotSpec
 
@@ -26,11 +27,19 @@ def to_cv_points(grid: MapGrid, xy: np.ndarray) -> np.ndarray:
     return np.rint((xy * flip + offset) * _SCALE).astype(np.int32)
 
 
+def to_cv_fill_points(grid: MapGrid, polygons: np.ndarray) -> np.ndarray:
+    """Fixed-point OpenCV points of world polygons (..., k, 2), each coordinate nudged one fixed-point step
+    (1/16 px) toward its polygon's vertex mean, so a fill covers the cells whose centres lie inside."""
+    pts = to_cv_points(grid, polygons)
+    mean = pts.mean(axis=-2, keepdims=True)
+    return pts + np.sign(mean - pts).astype(np.int32)
+
+
 def fill_polygons(image: np.ndarray, grid: MapGrid, polygons: Iterable[np.ndarray], value: float) -> np.ndarray:
-    """Fill world-frame polygons into ``image`` in place with ``value``."""
+    """Fill world-frame polygons into ``image`` in place: the cells whose centres lie inside get ``value``."""
     # One call per polygon: a single fillPoly over several polygons leaves their overlaps unfilled (even-odd rule).
     for poly in polygons:
-        cv2.fillPoly(image, [to_cv_points(grid, poly)], value, lineType=cv2.LINE_8, shift=SHIFT)
+        cv2.fillPoly(image, [to_cv_fill_points(grid, poly)], value, lineType=cv2.LINE_8, shift=SHIFT)
     return image
 
 
@@ -40,8 +49,8 @@ def rasterize_obstacles(grid: MapGrid, polygons: Iterable[np.ndarray]) -> np.nda
 
 
 def fill_convex(image: np.ndarray, grid: MapGrid, polygons: np.ndarray, value) -> np.ndarray:
-    """Fill convex world-frame polygons (n, k, 2) in place; converted in one vectorised call."""
-    for pts in to_cv_points(grid, np.asarray(polygons).reshape(-1, *np.shape(polygons)[-2:])):
+    """Fill convex world-frame polygons (n, k, 2) in place (cells with centres inside), in one vectorised call."""
+    for pts in to_cv_fill_points(grid, np.asarray(polygons).reshape(-1, *np.shape(polygons)[-2:])):
         cv2.fillConvexPoly(image, pts, value, lineType=cv2.LINE_8, shift=SHIFT)
     return image
 
@@ -92,7 +101,7 @@ def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
     """
     if not footprints:
         return []
-    quads = to_cv_points(grid, np.concatenate([f.quads for f in footprints]))
+    quads = to_cv_fill_points(grid, np.concatenate([f.quads for f in footprints]))
     centers = to_cv_points(grid, np.array([f.disk_center for f in footprints])).tolist()
     counts = np.cumsum([0] + [len(f.quads) for f in footprints]).tolist()
     scale = grid.pixels_per_metre * (1 << SHIFT)
@@ -112,3 +121,20 @@ def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
         return paint
 
     return [painter(k) for k in range(len(footprints))]
+
+
+def rasterize_overhead(grid: MapGrid, layout) -> np.ndarray:
+    """The static ground-truth overhead classes: floor in the room, obstacles, and the receptacle (reference §5.2)."""
+    from sim_env.mapping.observation import FLOOR, OBSTACLE, RECEPTACLE  # the class values live with the channels
+
+    static = np.zeros(grid.shape, np.float32)
+    room = layout.room
+    rect = np.array([(room.xmin, room.ymin), (room.xmax, room.ymin), (room.xmax, room.ymax), (room.xmin, room.ymax)])
+    fill_polygons(static, grid, [rect], FLOOR)
+    fill_polygons(static, grid, layout.obstacle_polygons(), OBSTACLE)
+    if layout.receptacle is not None:
+        rx, ry = layout.receptacle
+        h = RECEPTACLE_SIZE / 2
+        fill_polygons(static, grid, [np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h), (rx - h, ry + h)])],
+                      RECEPTACLE)  # fmt: skip
+    return static

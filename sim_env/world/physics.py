@@ -99,9 +99,14 @@ class World:
 
 
 def _prism_indices() -> list[int]:
-    """Triangle indices of a triangular prism whose vertices alternate bottom/top per corner."""
-    # vertices: 0,1 = corner a (bottom, top); 2,3 = corner b; 4,5 = corner c
-    return [0, 4, 2, 1, 3, 5, 0, 2, 3, 0, 3, 1, 2, 4, 5, 2, 5, 3, 4, 0, 1, 4, 1, 5]
+    """Triangles of a triangular prism whose vertices alternate bottom/top per corner, in both windings.
+
+    Both windings make the visual mesh two-sided, so renderers that cull back faces still draw every side.
+    """
+    # vertices: 0, 1 = corner a (bottom, top); 2, 3 = corner b; 4, 5 = corner c
+    one_side = [0, 4, 2, 1, 3, 5, 0, 2, 3, 0, 3, 1, 2, 4, 5, 2, 5, 3, 4, 0, 1, 4, 1, 5]
+    other_side = [v for k in range(0, len(one_side), 3) for v in reversed(one_side[k : k + 3])]
+    return one_side + other_side
 
 
 __all__ = ["OBJECT_MASS", "OBJECT_SIZE", "REMOVED_POSITION", "World", "yaw_quaternion"]

@@ -1,0 +1,126 @@
+"""The forward-facing RGB-D camera of every robot (reference §5.1, §5.2), rendered with PyBullet.
+
+A capture returns the 3-D points the camera's pixels see and their class values, ready to be written into the
+robot's own overhead map. Rendering is the reference path; any faster way to produce the same points must be held
+against it in tests.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import pybullet as p
+
+from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
+from sim_env.robots.spec import BACKPACK_OFFSET, HEIGHT, TOP_LENGTH
+
+UNKNOWN = 0.0
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """Mount and optics of the robot camera (defaults: the reference's)."""
+
+    forward: float = BACKPACK_OFFSET + TOP_LENGTH + 0.002  # 2 mm past a lifted object
+    height: float = HEIGHT
+    pitch_deg: float = -30.0
+    vertical_fov_deg: float = 60.0
+    aspect: float = 16 / 9
+    near: float = 0.001
+    far: float = 1.0
+    height_px: int = 156  # int(1.63 * 96)
+    width_px: int = 277  # int(16 / 9 * 156)
+
+    @cached_property
+    def projection(self) -> tuple[float, ...]:
+        return tuple(p.computeProjectionMatrixFOV(self.vertical_fov_deg, self.aspect, self.near, self.far))
+
+    @cached_property
+    def tangents(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-pixel tangent-space offsets (right, up) of the pixel centres, each (height_px, width_px)."""
+        t = math.tan(math.radians(self.vertical_fov_deg) / 2)
+        u = (2 * (np.arange(self.width_px) + 0.5) / self.width_px - 1) * t * self.aspect
+        v = (1 - 2 * (np.arange(self.height_px) + 0.5) / self.height_px) * t
+        shape = (self.height_px, self.width_px)
+        return np.broadcast_to(u[None], shape), np.broadcast_to(v[:, None], shape)
+
+    def frame(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Eye position and the forward, right and up unit vectors of the camera for a robot pose."""
+        x, y, h = pose
+        c, s = math.cos(h), math.sin(h)
+        pitch = math.radians(self.pitch_deg)
+        eye = np.array([x + self.forward * c, y + self.forward * s, self.height])
+        forward = np.array([c * math.cos(pitch), s * math.cos(pitch), math.sin(pitch)])
+        up = np.array([-c * math.sin(pitch), -s * math.sin(pitch), math.cos(pitch)])
+        right = np.cross(forward, up)
+        return eye, forward, right, up
+
+    def rays(self, pose) -> tuple[np.ndarray, np.ndarray]:
+        """Eye and per-pixel ray directions (H, W, 3) scaled so that their component along the axis is 1."""
+        eye, forward, right, up = self.frame(pose)
+        tu, tv = self.tangents
+        return eye, forward + tu[..., None] * right + tv[..., None] * up
+
+
+@dataclass
+class Capture:
+    """What one camera capture saw: world points (N, 3), their class values (N,) and obstacle flags (N,)."""
+
+    points: np.ndarray
+    values: np.ndarray
+    obstacle: np.ndarray
+
+
+class ClassTable:
+    """Maps PyBullet body ids to the overhead-map class values (robots and background are unknown, 0)."""
+
+    def __init__(self, floor: int, obstacles, receptacle: int | None, objects):
+        size = max([floor, receptacle or 0, *obstacles, *objects]) + 2
+        self.values = np.full(size, UNKNOWN, np.float32)
+        self.obstacle = np.zeros(size, bool)
+        self.values[floor + 1] = FLOOR
+        for b in obstacles:
+            self.values[b + 1] = OBSTACLE
+            self.obstacle[b + 1] = True
+        if receptacle is not None:
+            self.values[receptacle + 1] = RECEPTACLE
+        for b in objects:
+            self.values[b + 1] = OBJECT
+
+    def lookup(self, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        index = np.clip(body_ids + 1, 0, len(self.values) - 1)
+        index[body_ids + 1 >= len(self.values)] = 0  # bodies made later (none today) read as unknown
+        return self.values[index], self.obstacle[index]
+
+
+class RenderedCamera:
+    """Captures with ``pybullet.getCameraImage`` (TinyRenderer, or EGL when its plugin is loaded)."""
+
+    def __init__(self, spec: CameraSpec, client: int):
+        self.spec = spec
+        self.client = client
+
+    def capture(self, pose: tuple[float, float, float], classes: ClassTable) -> Capture:
+        spec = self.spec
+        eye, forward, _, up = spec.frame(pose)
+        _, rays = spec.rays(pose)
+        view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
+        _, _, _, depth_buffer, segmentation = p.getCameraImage(
+            spec.width_px, spec.height_px, view, spec.projection, renderer=p.ER_TINY_RENDERER,
+            physicsClientId=self.client,
+        )  # fmt: skip
+        buffer = np.asarray(depth_buffer, np.float64).reshape(spec.height_px, spec.width_px)
+        seg = np.asarray(segmentation, np.int64).reshape(spec.height_px, spec.width_px)
+        depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
+        points = eye + depth[..., None] * rays
+        values, obstacle = classes.lookup(seg.ravel())
+        # Rays that hit nothing within the far plane are written as unknown at their 1 m point (reference §5.4).
+        far = (seg.ravel() < 0) | (depth.ravel() >= spec.far * 0.9999)
+        values = np.where(far, UNKNOWN, values)
+        return Capture(points.reshape(-1, 3), values, obstacle & ~far)
+
+
+CAMERAS = {"render": RenderedCamera}

@@ -1,0 +1,101 @@
+"""Partial observability: each robot's map holds only what its own camera saw (reference §5.1 to §5.4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import maximum_filter, minimum_filter
+
+import sim_env
+from sim_env.mapping.agent_map import CameraMap
+from sim_env.mapping.observation import OBJECT
+from tests.conftest import Scenario
+
+
+def fresh_map(sim, robot) -> CameraMap:
+    """Forget what the robot has seen and look once from where it stands."""
+    sim.maps[robot.index] = CameraMap(sim.grid, robot.spec.radius)
+    sim.capture(robot)
+    return sim.maps[robot.index]
+
+
+def known_cells_world(sim, robot) -> np.ndarray:
+    i, j = np.nonzero(sim.maps[robot.index].overhead)
+    return sim.grid.pixel_to_world(i, j)
+
+
+@pytest.mark.parametrize("layout", sim_env.LAYOUTS.names())
+def test_at_the_first_decision_the_map_holds_only_the_camera_view(layout):
+    env = sim_env.parallel_env(team="lifting_4", layout=layout, partial_observations=True)
+    env.reset(seed=0)
+    sim = env.sim
+    for robot in sim.robots:
+        x, y, h = robot.pose()
+        cells = known_cells_world(sim, robot)
+        assert len(cells) > 0, "the camera saw something (a robot facing a wall sees only its face)"
+        ahead = (cells[:, 0] - x) * math.cos(h) + (cells[:, 1] - y) * math.sin(h)
+        assert ahead.min() > 0.04  # nothing behind the camera (the first floor is ~0.086 m ahead)
+        assert np.hypot(cells[:, 0] - x, cells[:, 1] - y).max() < 1.3
+        room = sim.grid.room_mask(0.0)
+        assert np.count_nonzero(sim.maps[robot.index].overhead[room]) < room.sum()  # not everything is known
+
+
+@pytest.mark.parametrize("layout", sim_env.LAYOUTS.names())
+def test_what_the_camera_saw_matches_the_ground_truth(layout):
+    env = sim_env.parallel_env(team="lifting_4", layout=layout, partial_observations=True)
+    env.reset(seed=1)
+    sim = env.sim
+    truth = env.observer.true_overhead()
+    for robot in sim.robots:
+        seen = sim.maps[robot.index].overhead
+        known = seen > 0
+        exact = (seen == truth) & known
+        # Points on an obstacle's or object's face may land in the cell just in front of it (as in the
+        # reference); every other observed cell must carry its true class.
+        near = np.zeros_like(known)
+        for value in np.unique(seen[known]):
+            near |= (seen == value) & (maximum_filter(truth == value, size=3))
+        assert np.all(exact | near | ~known)
+        assert exact.sum() / known.sum() > 0.8
+
+
+def test_the_map_grows_as_the_robot_turns_and_an_object_behind_it_appears_only_once_seen():
+    s = Scenario("lifting_1", partial_observations=True)
+    s.place(robots=[((0.0, 0.0), 0.0)], objects=[((-0.25, 0.05), 0.0)])
+    sim, robot = s.sim, s.sim.robots[0]
+    grid_map = fresh_map(sim, robot)
+    object_cell = sim.grid.world_to_pixel((-0.25, 0.05))
+    before = np.count_nonzero(grid_map.overhead)
+    assert grid_map.overhead[object_cell] != OBJECT
+    s.act((-0.1, 0.0))  # a point behind: the robot turns around (and drives a little)
+    after = sim.maps[robot.index].overhead
+    assert np.count_nonzero(after) > before * 1.3
+    assert after[object_cell] == OBJECT
+
+
+def test_occupancy_accumulates_and_feeds_the_robots_own_planner():
+    s = Scenario("lifting_1", layout="small_divider", partial_observations=True)
+    divider = s.sim.layout.dividers[0]
+    s.place(robots=[((divider.center[0] + 0.25, 0.0), math.pi)])
+    sim, robot = s.sim, s.sim.robots[0]
+    grid_map = fresh_map(sim, robot)
+    seen_obstacles = grid_map.occupancy.copy()
+    assert seen_obstacles.sum() > 0  # the divider is in view
+    assert not grid_map.planner.free[sim.grid.world_to_pixel(divider.center)]
+    s.act((divider.center[0] + 0.3, 0.0))  # look the other way
+    assert np.all(sim.maps[robot.index].occupancy >= seen_obstacles)
+
+
+def test_other_robots_are_written_as_unknown():
+    s = Scenario("lifting_2", partial_observations=True)
+    s.place(robots=[((0.0, 0.0), 0.0), ((0.25, 0.0), 0.0)])
+    sim, viewer, other = s.sim, s.sim.robots[0], s.sim.robots[1]
+    grid_map = fresh_map(sim, viewer)
+    i, j = sim.grid.world_to_pixel((0.25 - 0.01, 0.0))
+    patch = grid_map.overhead[i - 1 : i + 2, j - 1 : j + 2]
+    assert np.all(patch == 0.0)
+    # ... while the observation still shows the other robot, painted from its true pose.
+    obs, _ = s.env.observer.observe(viewer)
+    assert obs[1].max() > 0 and minimum_filter(obs[0], 1).max() >= 0.625
