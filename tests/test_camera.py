@@ -91,7 +91,7 @@ def test_occupancy_accumulates_and_feeds_the_robots_own_planner():
 def test_other_robots_are_written_as_unknown():
     s = Scenario("lifting_2", partial_observations=True)
     s.place(robots=[((0.0, 0.0), 0.0), ((0.25, 0.0), 0.0)])
-    sim, viewer, other = s.sim, s.sim.robots[0], s.sim.robots[1]
+    sim, viewer = s.sim, s.sim.robots[0]
     grid_map = fresh_map(sim, viewer)
     i, j = sim.grid.world_to_pixel((0.25 - 0.01, 0.0))
     patch = grid_map.overhead[i - 1 : i + 2, j - 1 : j + 2]

@@ -135,6 +135,6 @@ def rasterize_overhead(grid: MapGrid, layout) -> np.ndarray:
     if layout.receptacle is not None:
         rx, ry = layout.receptacle
         h = RECEPTACLE_SIZE / 2
-        fill_polygons(static, grid, [np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h), (rx - h, ry + h)])],
-                      RECEPTACLE)  # fmt: skip
+        square = np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h), (rx - h, ry + h)])
+        fill_polygons(static, grid, [square], RECEPTACLE)
     return static
