@@ -15,7 +15,7 @@ from sim_env.tasks.rewards import RewardWeights
 TASKS = ("foraging", "rescue")
 INTENTIONS = ("none", "ramp", "binary", "line", "circle")
 INTENTION_CHANNELS = ("spatial", "nonspatial")
-CAMERA_NAMES = ("render",)
+CAMERA_NAMES = ("raycast", "render")
 MAX_GROUPS = 4
 MAX_ROBOTS_PER_GROUP = 8
 

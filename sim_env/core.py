@@ -256,7 +256,7 @@ class Simulation:
             self.camera = None
             return
         self.maps = [CameraMap(self.grid, r.spec.radius) for r in self.robots]
-        self.camera = CAMERAS[config.camera](CameraSpec(), self.world.client)
+        self.camera = CAMERAS[config.camera](CameraSpec(), self)
         self.classes = ClassTable(self.world.floor_id, self.world.obstacle_ids, self.world.receptacle_id,
                                   self.objects.ids)  # fmt: skip
         for robot in self.robots:
@@ -265,7 +265,7 @@ class Simulation:
     def capture(self, robot: Robot) -> None:
         """Update the robot's own map from its camera (nothing to do with ground-truth maps)."""
         if self.camera is not None:
-            self.maps[robot.index].integrate(self.camera.capture(robot.pose(), self.classes))
+            self.maps[robot.index].integrate(self.camera.capture(self, robot))
 
     def planner_for(self, robot: Robot) -> PathPlanner:
         """The planner on this robot's own map."""

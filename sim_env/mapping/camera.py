@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
@@ -18,6 +19,10 @@ from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
 from sim_env.robots.spec import BACKPACK_OFFSET, HEIGHT, TOP_LENGTH
 
 UNKNOWN = 0.0
+
+if TYPE_CHECKING:
+    from sim_env.core import Simulation
+    from sim_env.robots.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -40,10 +45,16 @@ class CameraSpec:
 
     @cached_property
     def tangents(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-pixel tangent-space offsets (right, up) of the pixel centres, each (height_px, width_px)."""
+        """Per-pixel tangent-space offsets (right, up) of the rays, each (height_px, width_px).
+
+        TinyRenderer samples pixel (u, v) at its lower-left corner, NDC (2u / W - 1, 1 - 2 (v + 1) / H): with
+        that convention the reconstructed floor points lie on the floor to 1e-7 m and wall points on the wall,
+        while pixel centres would put them up to 1 cm off at 1 m (measured; the reference's own convention is
+        also off-centre).
+        """
         t = math.tan(math.radians(self.vertical_fov_deg) / 2)
-        u = (2 * (np.arange(self.width_px) + 0.5) / self.width_px - 1) * t * self.aspect
-        v = (1 - 2 * (np.arange(self.height_px) + 0.5) / self.height_px) * t
+        u = (2 * np.arange(self.width_px) / self.width_px - 1) * t * self.aspect
+        v = (1 - 2 * (np.arange(self.height_px) + 1) / self.height_px) * t
         shape = (self.height_px, self.width_px)
         return np.broadcast_to(u[None], shape), np.broadcast_to(v[:, None], shape)
 
@@ -103,8 +114,14 @@ class RenderedCamera:
         self.spec = spec
         self.client = client
 
-    def capture(self, pose: tuple[float, float, float], classes: ClassTable) -> Capture:
+    @classmethod
+    def for_sim(cls, spec: CameraSpec, sim: Simulation) -> RenderedCamera:
+        return cls(spec, sim.world.client)
+
+    def capture(self, sim: Simulation, robot: Robot) -> Capture:
         spec = self.spec
+        pose = robot.pose()
+        classes = sim.classes
         eye, forward, _, up = spec.frame(pose)
         _, rays = spec.rays(pose)
         view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
@@ -123,4 +140,10 @@ class RenderedCamera:
         return Capture(points.reshape(-1, 3), values, obstacle & ~far)
 
 
-CAMERAS = {"render": RenderedCamera}
+def _raycast(spec: CameraSpec, sim: Simulation):
+    from sim_env.mapping.raycast import RaycastCamera  # it builds on this module
+
+    return RaycastCamera(spec, sim.grid.pixels_per_metre)
+
+
+CAMERAS = {"render": RenderedCamera.for_sim, "raycast": _raycast}
