@@ -78,8 +78,9 @@ class EnvConfig:
             as ``infos[agent]["intention_target"]``, the supervision target of a predicting network.
         partial_observations: build each agent's map from its own forward-facing RGB-D camera (the paper's setting);
             False gives every agent the ground-truth map.
-        camera: how a capture is produced when ``partial_observations`` is on: ``render`` (PyBullet rendering at the
-            reference's 277 x 156).
+        camera: how a capture is produced when ``partial_observations`` is on: ``raycast`` (the default, a 2.5-D
+            viewshed of the scene, held to >= 97 % agreement with rendering by the tests) or ``render`` (PyBullet's
+            TinyRenderer at the reference's 277 x 156, the reference path).
         inactivity_cutoff_per_robot: decisions per robot without any object removed before the episode truncates.
         max_cycles: optional hard limit on env steps (decision events), as a truncation.
         rewards: weights of the named reward terms.
@@ -92,8 +93,8 @@ class EnvConfig:
     intention_channels: str | None = None
     history: bool = False
     predicted_intention: bool = False
-    partial_observations: bool = False
-    camera: str = "render"
+    partial_observations: bool = True
+    camera: str = "raycast"
     inactivity_cutoff_per_robot: int = 100
     max_cycles: int | None = None
     rewards: RewardWeights = field(default_factory=RewardWeights)

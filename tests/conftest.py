@@ -15,6 +15,8 @@ class Scenario:
     """An env whose robots and objects are placed by hand; ``act`` commands the ready robot toward a point."""
 
     def __init__(self, team: str, layout: str = "large_empty", task: str = "foraging", seed: int = 0, **kwargs):
+        # Behaviour scenarios plan on the true map unless a test asks for cameras.
+        kwargs.setdefault("partial_observations", False)
         self.env = sim_env.parallel_env(team=team, layout=layout, task=task, **kwargs)
         self.env.reset(seed=seed)
         self.sim = self.env.sim

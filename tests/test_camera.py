@@ -99,3 +99,51 @@ def test_other_robots_are_written_as_unknown():
     # ... while the observation still shows the other robot, painted from its true pose.
     obs, _ = s.env.observer.observe(viewer)
     assert obs[1].max() > 0 and minimum_filter(obs[0], 1).max() >= 0.625
+
+
+def map_agreement(layout: str, seeds=(0, 1, 2)) -> float:
+    """Share of the cells the rendered camera observed that the raycast camera's map holds the same value for."""
+    from sim_env.mapping.raycast import RaycastCamera
+
+    agree = total = 0
+    for seed in seeds:
+        env = sim_env.parallel_env(team="lifting_4", layout=layout, partial_observations=True, camera="render")
+        env.reset(seed=seed)
+        sim = env.sim
+        fast_camera = RaycastCamera(sim.camera.spec, sim.grid.pixels_per_metre)
+        for robot in sim.robots:
+            rendered = sim.maps[robot.index].overhead
+            fast = CameraMap(sim.grid, robot.spec.radius)
+            fast.integrate(fast_camera.capture(sim, robot))
+            observed = rendered > 0
+            agree += int((fast.overhead[observed] == rendered[observed]).sum())
+            total += int(observed.sum())
+        env.close()
+    return agree / total
+
+
+@pytest.mark.parametrize("layout", sim_env.LAYOUTS.names())
+def test_raycast_camera_agrees_with_the_rendered_camera(layout):
+    assert map_agreement(layout) >= 0.97
+
+
+def test_raycast_camera_maps_match_in_an_episode():
+    """Both cameras, same seed and actions: the maps stay alike as the robots move and look around."""
+    rng_a, rng_b = np.random.default_rng(4), np.random.default_rng(4)
+    a = sim_env.parallel_env(team="lifting_2_throwing_2", layout="large_doors", partial_observations=True,
+                             camera="render")  # fmt: skip
+    b = sim_env.parallel_env(team="lifting_2_throwing_2", layout="large_doors", partial_observations=True,
+                             camera="raycast")  # fmt: skip
+    a.reset(seed=4)
+    b.reset(seed=4)
+    from tests.conftest import random_actions
+
+    for _ in range(30):
+        a.step(random_actions(a, rng_a))
+        b.step(random_actions(b, rng_b))
+        if not a.agents or not b.agents:
+            break
+    for ra, rb in zip(a.sim.robots, b.sim.robots, strict=True):
+        seen = a.sim.maps[ra.index].overhead > 0
+        same = b.sim.maps[rb.index].overhead[seen] == a.sim.maps[ra.index].overhead[seen]
+        assert same.mean() > 0.9

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_env.mapping.camera import Capture
+from sim_env.mapping.camera import Capture, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.planning import PathPlanner
 from sim_env.robots.spec import HALF_WIDTH
@@ -33,7 +33,7 @@ class GroundTruthMap:
             planner = self._planners[self.radius] = PathPlanner(self.grid, self.occupancy, self.radius, HALF_WIDTH)
         return planner
 
-    def integrate(self, capture: Capture) -> None:
+    def integrate(self, capture: Capture | LayeredCapture) -> None:
         """Ground truth needs no updates."""
 
 
@@ -54,19 +54,14 @@ class CameraMap:
             self._planner = PathPlanner(self.grid, self.occupancy, self.radius, HALF_WIDTH)
         return self._planner
 
-    def integrate(self, capture: Capture) -> None:
+    def integrate(self, capture: Capture | LayeredCapture) -> None:
         """Write a capture: per cell the highest point of this frame wins and overwrites what was there."""
-        grid = self.grid
-        order = np.argsort(capture.points[:, 2], kind="stable")
-        i, j = grid.world_to_pixel(capture.points[order, :2])
-        cells = i * grid.shape[1] + j
-        # The last (highest) point per cell: first occurrence in the reversed order.
-        _, first = np.unique(cells[::-1], return_index=True)
-        keep = len(cells) - 1 - first
-        self.overhead.ravel()[cells[keep]] = capture.values[order][keep]
-        obstacle_cells = cells[capture.obstacle[order]]
-        if len(obstacle_cells):
-            occupancy = self.occupancy.ravel()
-            if not occupancy[obstacle_cells].all():
+        overhead = self.overhead.ravel()
+        occupancy = self.occupancy.ravel()
+        for cells, values, obstacle in capture.layers(self.grid):
+            overhead[cells] = values
+            obstacle_cells = cells[obstacle]
+            # Obstacle evidence accumulates; the planner is rebuilt only when it grows.
+            if len(obstacle_cells) and not occupancy[obstacle_cells].all():
                 occupancy[obstacle_cells] = 1
                 self._planner = None

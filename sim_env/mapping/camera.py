@@ -84,6 +84,36 @@ class Capture:
     values: np.ndarray
     obstacle: np.ndarray
 
+    def layers(self, grid) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(cells, values, obstacle) to write in order: later entries overwrite earlier ones.
+
+        Points are written from low to high, so per cell the highest point of the frame wins (reference §5.4).
+        """
+        order = np.argsort(self.points[:, 2], kind="stable")
+        i, j = grid.world_to_pixel(self.points[order, :2])
+        cells = i * grid.shape[1] + j
+        # The last (highest) point per cell: its first occurrence in the reversed order.
+        _, first = np.unique(cells[::-1], return_index=True)
+        keep = len(cells) - 1 - first
+        return [(cells[keep], self.values[order][keep], self.obstacle[order][keep])]
+
+
+@dataclass
+class LayeredCapture:
+    """A capture already split by class, lowest surfaces first: each layer has one value, so overlapping cells
+    need no sorting (the highest layer seen in a cell is written last and wins)."""
+
+    layers_xy: list[tuple[np.ndarray, float, bool]]  # (points (n, 2), value, is obstacle)
+
+    def layers(self, grid) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        out = []
+        for xy, value, obstacle in self.layers_xy:
+            if len(xy):
+                i, j = grid.world_to_pixel(xy)
+                cells = i * grid.shape[1] + j
+                out.append((cells, np.full(len(cells), value, np.float32), np.full(len(cells), obstacle)))
+        return out
+
 
 class ClassTable:
     """Maps PyBullet body ids to the overhead-map class values (robots and background are unknown, 0)."""

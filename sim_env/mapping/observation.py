@@ -12,6 +12,7 @@ Channel order is declared once, by name (:func:`channel_names`). Values (referen
 from __future__ import annotations
 
 import math
+import weakref
 from typing import TYPE_CHECKING
 
 import cv2
@@ -109,7 +110,8 @@ class Observer:
 
     def reset(self) -> None:
         self.static_overhead = rasterize_overhead(self.sim.grid, self.sim.layout)
-        self._receptacle_maxima: dict[int, float] = {}
+        # Keyed by the planner itself (weakly): a rebuilt planner must not inherit a stale value through a reused id.
+        self._receptacle_maxima: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     def true_overhead(self) -> np.ndarray:
         """The ground-truth overhead classes without robots: static layout plus the available objects."""
@@ -181,11 +183,10 @@ class Observer:
         return np.ascontiguousarray(stack), target
 
     def _receptacle_max(self, planner) -> float:
-        key = id(planner)
-        if key not in self._receptacle_maxima:
+        if planner not in self._receptacle_maxima:
             image = planner.distance_image(self.sim.layout.receptacle)
-            self._receptacle_maxima[key] = finite_max(image, self.sim.grid.room_slice)
-        return self._receptacle_maxima[key]
+            self._receptacle_maxima[planner] = finite_max(image, self.sim.grid.room_slice)
+        return self._receptacle_maxima[planner]
 
     def state(self) -> np.ndarray:
         """A (2, H, W) global ground-truth map: overhead and agent channels."""

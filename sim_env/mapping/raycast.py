@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from sim_env.layouts.base import RECEPTACLE_SIZE, WALL_HEIGHT
-from sim_env.mapping.camera import UNKNOWN, CameraSpec, Capture
+from sim_env.mapping.camera import UNKNOWN, CameraSpec, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
 from sim_env.mapping.raster import fill_convex, fill_polygons, object_polygons, robot_footprint, to_cv_fill_points
@@ -45,12 +45,16 @@ CODE_FLOOR, CODE_RECEPTACLE, CODE_ROBOT_BASE, CODE_OBJECT, CODE_ROBOT, CODE_CARR
 CODE_HEIGHT = np.array([0.0, 0.0, BASE_HEIGHT, OBJECT_SIZE, HEIGHT + 1e-4, CARRY_HEIGHT + OBJECT_HALF, WALL_HEIGHT])
 CODE_VALUE = np.array([FLOOR, RECEPTACLE, UNKNOWN, OBJECT, UNKNOWN, OBJECT, OBSTACLE], np.float32)
 CODE_IS_OBSTACLE = np.array([False, False, False, False, False, False, True])
-AZIMUTH_SAMPLES = 512
+CODES_BY_HEIGHT = [int(k) for k in np.argsort(CODE_HEIGHT, kind="stable")]
+CODE_HEIGHT_32 = CODE_HEIGHT.astype(np.float32)
+AZIMUTH_SAMPLES = 384  # 0.32 degrees: under 7 mm apart at the far plane, less than a map cell
 RANGE_STEP_PX = 0.5
-SCENE_UPSAMPLE = 4
+SCENE_UPSAMPLE = 8
+GRAZING_SPACING = 0.004  # face points at most 4 mm apart
+GRAZING_MAX_GAP = 0.1  # farther apart, neighbouring azimuths meet different parts of the scene
 FACE_BISECTIONS = 4  # 5 mm range steps -> 0.3 mm
-FACE_OFFSET = 0.0006  # rendered face points sit about 0.6 mm in front of the face (measured)
-MAX_RANGE = 1.25  # beyond the farthest point a 1 m z-depth reaches (about 1.16 m)
+FACE_OFFSET = 0.0006  # rendered face points sit about 0.6 mm in front of the face (measured, frontal view)
+MAX_RANGE = 1.18  # just beyond the farthest floor point within the 1 m far plane (1.16 m)
 
 
 def polygon_edges(polygon: np.ndarray) -> np.ndarray:
@@ -62,18 +66,75 @@ def polygon_edges(polygon: np.ndarray) -> np.ndarray:
 def exact_faces(segments: np.ndarray, ex: float, ey: float, ux: np.ndarray, uy: np.ndarray, estimate: np.ndarray,
                 tolerance: float) -> np.ndarray:  # fmt: skip
     """Refine face distances along rays from (ex, ey) to the nearest outline edge within ``tolerance`` of the
-    estimate (the sampled scene is millimetre-coarse; the geometry is exact). Rays with no such edge keep it."""
-    a, b = segments[:, 0], segments[:, 1]
-    d = b - a  # (S, 2)
-    rel = a - np.array([ex, ey])  # (S, 2)
-    denom = ux[:, None] * d[None, :, 1] - uy[:, None] * d[None, :, 0]  # (n, S) cross(u, d)
+    estimate (the sampled scene is millimetre-coarse; the geometry is exact). Rays with no such edge keep it.
+
+    Each edge is tested only against the rays whose directions fall within the angle it spans from the eye.
+    """
+    if len(ux) == 0 or len(segments) == 0:
+        return estimate, -np.stack([ux, uy], axis=1), np.full(len(ux), -1)
+    eye = np.array([ex, ey])
+    rel_a, rel_b = segments[:, 0] - eye, segments[:, 1] - eye
+    ray_angle = np.arctan2(uy, ux)
+    reference = float(np.arctan2(uy.mean(), ux.mean()))
+
+    def relative(v: np.ndarray) -> np.ndarray:
+        return (np.arctan2(v[:, 1], v[:, 0]) - reference + np.pi) % (2 * np.pi) - np.pi
+
+    rays = (ray_angle - reference + np.pi) % (2 * np.pi) - np.pi
+    order = np.argsort(rays)
+    rays_sorted = rays[order]
+    ang_a, ang_b = relative(rel_a), relative(rel_b)
+    lo, hi = np.minimum(ang_a, ang_b), np.maximum(ang_a, ang_b)
+    spans_behind = (hi - lo) > np.pi  # an edge crossing the direction straight behind: never in view
+    start = np.searchsorted(rays_sorted, lo - 1e-9)
+    stop = np.searchsorted(rays_sorted, hi + 1e-9, side="right")
+    counts = np.where(spans_behind, 0, stop - start)
+    if counts.sum() == 0:
+        return estimate, -np.stack([ux, uy], axis=1), np.full(len(ux), -1)
+    seg_index = np.repeat(np.arange(len(segments)), counts)
+    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    ray_index = order[np.repeat(start, counts) + offsets]
+    a, d = rel_a[seg_index], segments[seg_index, 1] - segments[seg_index, 0]
+    px, py = ux[ray_index], uy[ray_index]
+    denom = px * d[:, 1] - py * d[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (rel[None, :, 0] * d[None, :, 1] - rel[None, :, 1] * d[None, :, 0]) / denom
-        s = (rel[None, :, 0] * uy[:, None] - rel[None, :, 1] * ux[:, None]) / denom
-    valid = (np.abs(denom) > 1e-12) & (s >= 0) & (s <= 1) & (np.abs(t - estimate[:, None]) <= tolerance)
-    t = np.where(valid, t, np.inf)
-    best = t.min(axis=1)
-    return np.where(np.isfinite(best), best, estimate)
+        t = (a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]) / denom
+    valid = (np.abs(denom) > 1e-12) & (np.abs(t - estimate[ray_index]) <= tolerance)
+    best = np.full(len(ux), np.inf)
+    np.minimum.at(best, ray_index[valid], t[valid])
+    # The normal of the edge each ray meets (facing the eye); rays with no exact edge face straight back.
+    normal = -np.stack([ux, uy], axis=1)
+    hit = valid & (t == best[ray_index])
+    edge = d[hit] / np.linalg.norm(d[hit], axis=1, keepdims=True)
+    n = np.stack([-edge[:, 1], edge[:, 0]], axis=1)
+    n *= np.where((n * np.stack([px[hit], py[hit]], axis=1)).sum(axis=1) > 0, -1.0, 1.0)[:, None]
+    normal[ray_index[hit]] = n
+    segment = np.full(len(ux), -1)
+    segment[ray_index[hit]] = seg_index[hit]
+    return np.where(np.isfinite(best), best, estimate), normal, segment
+
+
+def fill_grazing_faces(fx: np.ndarray, fy: np.ndarray, codes: np.ndarray, azimuth_bin: np.ndarray,
+                       segment: np.ndarray, spacing: float = GRAZING_SPACING):  # fmt: skip
+    """Add face points between neighbouring azimuths that meet the same edge far apart.
+
+    A camera sees a face it looks along at a grazing angle with hundreds of pixels, but neighbouring azimuth
+    samples meet it centimetres apart; the points in between keep the face continuous in the map.
+    """
+    order = np.lexsort((azimuth_bin, segment))
+    x, y, k, seg = fx[order], fy[order], azimuth_bin[order], segment[order]
+    pair = (seg[1:] == seg[:-1]) & (seg[1:] >= 0) & (k[1:] - k[:-1] == 1)
+    gap = np.hypot(x[1:] - x[:-1], y[1:] - y[:-1])
+    pair &= (gap > spacing) & (gap < GRAZING_MAX_GAP)
+    if not pair.any():
+        return fx, fy, codes
+    first = np.flatnonzero(pair)
+    count = np.ceil(gap[first] / spacing).astype(int) - 1
+    start = np.repeat(first, count)
+    step = (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1) / np.repeat(count + 1, count)
+    nx = x[start] + (x[start + 1] - x[start]) * step
+    ny = y[start] + (y[start + 1] - y[start]) * step
+    return np.concatenate([fx, nx]), np.concatenate([fy, ny]), np.concatenate([codes, codes[order][start]])
 
 
 def robot_profile(robot: Robot) -> list[tuple[np.ndarray, int]]:
@@ -136,15 +197,18 @@ class RaycastCamera:
         relative = CODE_HEIGHT[:, None] - spec.height  # (codes, 1)
         elevation_by_code = np.arctan2(relative, ranges[None]).astype(np.float32)  # (codes, ranges)
         ca, sa = np.cos(azimuths)[:, None], np.sin(azimuths)[:, None]
-        # z-depth of each sample's top along the camera axis, per code: (codes, azimuths, ranges)
-        depth = (ranges[None, None] * ca[None] * math.cos(pitch) + relative[:, :, None] * math.sin(pitch))
+        # A sample's top is within the far plane (z-depth r cos a cos p + (H - h) sin p <= far) when it is at
+        # least this tall (the camera looks down, so taller tops are nearer along its axis).
+        min_height = spec.height + (ranges[None] * ca * math.cos(pitch) - spec.far) / -math.sin(pitch)
         return {
             "along": (ranges[None] * ca).astype(np.float32),  # (A, M) offsets from the eye's ground point
             "left": (ranges[None] * sa).astype(np.float32),
             "low": low[:, None].astype(np.float32),
             "high": np.minimum(high, 0.0)[:, None].astype(np.float32),  # the top row is horizontal
             "elevation": elevation_by_code,
-            "depth_ok": depth <= spec.far,
+            "min_height": min_height.astype(np.float32),
+            "cos": ca.astype(np.float32),
+            "sin": sa.astype(np.float32),
             "range_index": np.arange(len(ranges)),
             "ranges": ranges,
             "step": RANGE_STEP_PX / self.ppm,
@@ -168,14 +232,15 @@ class RaycastCamera:
 
     def _segments(self, sim: Simulation, viewer: Robot) -> np.ndarray:
         """Every outline edge of the scene as (S, 2, 2) world segments: obstacles, objects, other robots."""
-        key = id(sim.layout)
-        if getattr(self, "_static_segments", (None,))[0] != key:
+        key = sim.layout  # the object itself: an id() could be reused by the next episode's layout
+        if getattr(self, "_static_segments", (None,))[0] is not key:
             polys = sim.layout.obstacle_polygons(include_walls=True)
             self._static_segments = (key, np.concatenate([polygon_edges(p) for p in polys]))
         parts = [self._static_segments[1]]
         available = sim.objects.available()
         if len(available):
-            parts += [polygon_edges(p) for p in object_polygons(sim.objects.poses(available))]
+            squares = object_polygons(sim.objects.poses(available))  # (n, 4, 2)
+            parts.append(np.stack([squares, np.roll(squares, -1, axis=1)], axis=2).reshape(-1, 2, 2))
         for r in sim.robots:
             if r is not viewer:
                 parts += [polygon_edges(p) for p, _ in robot_profile(r)]
@@ -218,9 +283,9 @@ class RaycastCamera:
         return MapGrid(grid.room_length, grid.room_width, grid.pixels_per_metre * SCENE_UPSAMPLE)
 
     def _static_codes(self, sim: Simulation) -> np.ndarray:
-        key = id(sim.layout)
+        key = sim.layout  # the object itself: an id() could be reused by the next episode's layout
         cached = getattr(self, "_static", None)
-        if cached is None or cached[0] != key:
+        if cached is None or cached[0] is not key:
             grid = self.scene_grid(sim)
             codes = np.full(grid.shape, CODE_OBSTACLE, np.uint8)
             room = sim.layout.room
@@ -236,7 +301,7 @@ class RaycastCamera:
             self._static = cached = (key, codes)
         return cached[1]
 
-    def capture(self, sim: Simulation, robot: Robot) -> Capture:
+    def capture(self, sim: Simulation, robot: Robot) -> LayeredCapture:
         polar = self._polar
         spec = self.spec
         x, y, h = robot.pose()
@@ -245,52 +310,55 @@ class RaycastCamera:
         scene = self.scene_grid(sim)
         rows, cols = scene.shape
         ppm = scene.pixels_per_metre
-        # World positions of the samples, then their map pixels (OpenCV coordinates: pixel centres at integers).
-        wx = ex + polar["along"] * c - polar["left"] * s
-        wy = ey + polar["along"] * s + polar["left"] * c
-        map_x = (cols / 2 + wx * ppm - 0.5).astype(np.float32)
-        map_y = (rows / 2 - wy * ppm - 0.5).astype(np.float32)
+        # Map pixels of the samples (OpenCV coordinates: pixel centres at integers).
+        along, left = polar["along"], polar["left"]
+        map_x = along * np.float32(c * ppm) - left * np.float32(s * ppm) + np.float32(cols / 2 - 0.5 + ex * ppm)
+        map_y = along * np.float32(-s * ppm) - left * np.float32(c * ppm) + np.float32(rows / 2 - 0.5 - ey * ppm)
         scene_map = self.scene_codes(sim, robot)
         codes = cv2.remap(scene_map, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                           borderValue=CODE_OBSTACLE)  # fmt: skip
+        heights = CODE_HEIGHT_32.take(codes)
         elevation = polar["elevation"][codes, polar["range_index"]]
         reach = np.maximum.accumulate(elevation, axis=1)
         before = np.empty_like(reach)
         before[:, 0] = -np.pi / 2
         before[:, 1:] = reach[:, :-1]
-        k_index = np.arange(codes.shape[0])[:, None]
         # A sample is seen when some ray of the frustum passes above everything nearer and meets it: the rays
         # between the largest elevation of the nearer samples and this sample's own top.
         seen = np.minimum(elevation, polar["high"]) > np.maximum(before, polar["low"])
-        seen &= polar["depth_ok"][codes, k_index, polar["range_index"]]
-        seen_codes = codes[seen]
-        heights = CODE_HEIGHT[seen_codes]
+        seen &= heights >= polar["min_height"]
+        k_seen, m_seen = np.nonzero(seen)
+        seen_codes = codes[k_seen, m_seen]
+        seen_heights = heights[k_seen, m_seen]
         # A sample higher than the one before it is a front face. Its rays land on the face, so find the face
         # to a fraction of a millimetre and put the point just in front of it, where the rendered camera puts
         # it too (a face on a cell border then marks the cell in front, as in the reference).
-        rises = np.zeros_like(seen)
-        rises[:, 1:] = CODE_HEIGHT[codes[:, 1:]] > CODE_HEIGHT[codes[:, :-1]]
-        rises = rises[seen]
-        ranges = np.broadcast_to(polar["ranges"], codes.shape)[seen]
-        unit_x, unit_y = (wx[seen] - ex) / ranges, (wy[seen] - ey) / ranges
+        rises = np.zeros(len(k_seen), bool)
+        inner = m_seen > 0
+        rises[inner] = seen_heights[inner] > heights[k_seen[inner], m_seen[inner] - 1]
+        ranges = polar["ranges"][m_seen]
+        ca, sa = polar["cos"][k_seen, 0], polar["sin"][k_seen, 0]
+        unit_x, unit_y = ca * c - sa * s, ca * s + sa * c
         face = self._face_distance(scene_map, scene, ex, ey, unit_x[rises], unit_y[rises],
-                                   ranges[rises] - polar["step"], ranges[rises], heights[rises])
-        face = exact_faces(self._segments(sim, robot), ex, ey, unit_x[rises], unit_y[rises], face,
-                           polar["step"]) - FACE_OFFSET  # fmt: skip
+                                   ranges[rises] - polar["step"], ranges[rises], seen_heights[rises])
+        face, normal, segment = exact_faces(self._segments(sim, robot), ex, ey, unit_x[rises], unit_y[rises],
+                                            face, polar["step"])  # fmt: skip
         # Face points scatter about the face plane, so both the face's cell and the one in front get them.
-        distance = np.concatenate([ranges, face])
-        ux, uy = np.concatenate([unit_x, unit_x[rises]]), np.concatenate([unit_y, unit_y[rises]])
-        points = np.stack([ex + ux * distance, ey + uy * distance, np.concatenate([heights, heights[rises]])], axis=1)
-        seen_codes = np.concatenate([seen_codes, seen_codes[rises]])
-        values = CODE_VALUE[seen_codes]
-        obstacle = CODE_IS_OBSTACLE[seen_codes]
+        px, py = ex + unit_x * ranges, ey + unit_y * ranges
+        fx = ex + unit_x[rises] * face + normal[:, 0] * FACE_OFFSET
+        fy = ey + unit_y[rises] * face + normal[:, 1] * FACE_OFFSET
+        face_codes = seen_codes[rises]
+        fx, fy, face_codes = fill_grazing_faces(fx, fy, face_codes, k_seen[rises], segment)
         # Rays that pass everything within the far plane are written as unknown at their 1 m point.
         fpts, fz, fk, fm, felev = polar["far"]
         open_far = felev > reach[fk, fm]
-        if open_far.any():
-            fx = fpts[open_far, 0] * c - fpts[open_far, 1] * s
-            fy = fpts[open_far, 0] * s + fpts[open_far, 1] * c
-            points = np.vstack([points, np.stack([ex + fx, ey + fy, fz[open_far]], axis=1)])
-            values = np.concatenate([values, np.full(int(open_far.sum()), UNKNOWN, np.float32)])
-            obstacle = np.concatenate([obstacle, np.zeros(int(open_far.sum()), bool)])
-        return Capture(points, values, obstacle)
+        far_x = ex + fpts[open_far, 0] * c - fpts[open_far, 1] * s
+        far_y = ey + fpts[open_far, 0] * s + fpts[open_far, 1] * c
+        layers = []
+        for code in CODES_BY_HEIGHT:
+            here, there = seen_codes == code, face_codes == code
+            xy = np.concatenate([np.stack([px[here], py[here]], 1), np.stack([fx[there], fy[there]], 1)])
+            layers.append((xy, float(CODE_VALUE[code]), bool(CODE_IS_OBSTACLE[code])))
+            if code == CODE_RECEPTACLE:  # the far-plane points rise above the floor, below everything else
+                layers.append((np.stack([far_x, far_y], 1), UNKNOWN, False))
+        return LayeredCapture(layers)
