@@ -37,6 +37,22 @@ from sim_env.world import physics
 
 DEFAULT_OUTPUT = Path("benchmarks/results/bench_env.json")
 OUTSIDE_PHYSICS_GOAL = 1.0 / 3.0  # issue 2: the share of wall time outside physics on 4-robot teams
+OBSERVATION_MODES = ("ground_truth", "raycast", "render")
+
+
+@dataclass(frozen=True)
+class Goal:
+    """What a mode must reach on the 4-robot configurations (issues 2 and 3)."""
+
+    max_outside_physics: float | None
+    min_ratio: float | None
+
+
+GOALS = {
+    "ground_truth": Goal(max_outside_physics=OUTSIDE_PHYSICS_GOAL, min_ratio=None),
+    "raycast": Goal(max_outside_physics=0.40, min_ratio=3.0),
+    "render": Goal(max_outside_physics=None, min_ratio=1.5),
+}
 GOAL_TEAM_SIZE = 4
 RESET_SAMPLES = 3
 REFERENCE_SOURCE = "DESIGN.md section 4 (reference: 2-core machine, one core, best of four ~75 s passes)"
@@ -61,10 +77,15 @@ class BenchConfig:
     layout: str
     task: str
     reference: Reference
-    note: str = "reference row used intention maps ('ours') and partial camera observations; ours: base, ground truth"
+    note: str = "reference row: intention maps ('ours') and rendered partial camera observations"
 
-    def make_env(self) -> sim_env.SpatialIntentionParallelEnv:
-        return sim_env.parallel_env(team=self.team, layout=self.layout, task=self.task)
+    def make_env(self, observations: str = "ground_truth") -> sim_env.SpatialIntentionParallelEnv:
+        """The env for an observation mode: ``ground_truth`` (the base variant, issue 2's goal) or a camera
+        (``raycast``, the default, or ``render``) on the reference row's own variant."""
+        if observations == "ground_truth":
+            return sim_env.parallel_env(team=self.team, layout=self.layout, task=self.task,
+                                        partial_observations=False)  # fmt: skip
+        return sim_env.parallel_env(self.reference.experiment, partial_observations=True, camera=observations)
 
 
 CONFIGS: dict[str, BenchConfig] = {
@@ -72,8 +93,8 @@ CONFIGS: dict[str, BenchConfig] = {
     for c in (
         BenchConfig("lifting_4-small_empty", "lifting_4", "small_empty", "foraging",
                     Reference("lifting_4-small_empty-ours", 21.0, 29),
-                    note="reference row used intention maps ('ours') and partial camera observations (29.1 decisions/s "
-                         "with the overhead camera, full observability); ours: base, ground truth"),
+                    note="reference row: intention maps ('ours') and rendered partial camera observations (29.1 "
+                         "decisions/s with the overhead camera, full observability)"),
         BenchConfig("lifting_4-large_doors", "lifting_4", "large_doors", "foraging",
                     Reference("lifting_4-large_doors-ours", 15.3, 42)),
         BenchConfig("pushing_4-small_divider", "pushing_4", "small_divider", "foraging",
@@ -84,7 +105,7 @@ CONFIGS: dict[str, BenchConfig] = {
                     Reference("rescue_4-small_empty-ours", 21.1, 28)),
         BenchConfig("lifting_1-small_empty", "lifting_1", "small_empty", "foraging",
                     Reference("lifting_1-small_empty-base", 15.0, 165),
-                    note="reference row is base too but used partial camera observations; ours: base, ground truth"),
+                    note="reference row: base variant, rendered partial camera observations"),
     )
 }  # fmt: skip
 
@@ -281,16 +302,19 @@ class ConfigResult:
     reference_decisions_per_s: float
     reference_ticks_per_decision: float
     ratio_to_reference: float
+    observations: str
+    """``ground_truth``, ``raycast`` or ``render``."""
     meets_outside_physics_goal: bool | None
-    """Issue 2's goal (outside physics < 1/3); None for teams that are not four robots."""
+    """The mode's goal (GOALS: outside-physics share and/or ratio to the reference); None unless four robots."""
     passes: list[dict[str, float]] = field(default_factory=list)
 
 
 def benchmark_config(config: BenchConfig, seconds: float, repeats: int = 1, seed: int = 0,
-                     reset_samples: int = RESET_SAMPLES, max_decisions: int | None = None) -> ConfigResult:  # fmt: skip
+                     reset_samples: int = RESET_SAMPLES, max_decisions: int | None = None,
+                     observations: str = "ground_truth") -> ConfigResult:  # fmt: skip
     """Construct the env, time a few resets, run ``repeats`` passes and keep the best (most decisions per second)."""
     rss_start = MemorySnapshot.take()
-    env = config.make_env()
+    env = config.make_env(observations)
     try:
         num_robots = len(env.possible_agents)
         reset_times = measure_resets(env, reset_samples, seed)
@@ -333,9 +357,21 @@ def benchmark_config(config: BenchConfig, seconds: float, repeats: int = 1, seed
         reference_decisions_per_s=ref.decisions_per_s,
         reference_ticks_per_decision=ref.ticks_per_decision,
         ratio_to_reference=best.decisions_per_s / ref.decisions_per_s,
-        meets_outside_physics_goal=(outside < OUTSIDE_PHYSICS_GOAL) if num_robots == GOAL_TEAM_SIZE else None,
+        observations=observations,
+        meets_outside_physics_goal=_meets(GOALS[observations], outside, best.decisions_per_s / ref.decisions_per_s)
+        if num_robots == GOAL_TEAM_SIZE
+        else None,
         passes=[s.summary() for s in passes],
     )
+
+
+def _meets(goal: Goal, outside: float, ratio: float) -> bool:
+    ok = True
+    if goal.max_outside_physics is not None:
+        ok &= outside <= goal.max_outside_physics
+    if goal.min_ratio is not None:
+        ok &= ratio >= goal.min_ratio
+    return bool(ok)
 
 
 # -- reporting ---------------------------------------------------------------------------------------------------
@@ -345,14 +381,15 @@ def _goal_text(result: ConfigResult) -> str:
 
 def progress_line(index: int, total: int, result: ConfigResult) -> str:
     """The one line printed as a configuration finishes."""
-    return (f"[{index}/{total}] {result.config}: {result.decisions_per_s:.1f} decisions/s "
+    return (f"[{index}/{total}] {result.config} ({result.observations}): {result.decisions_per_s:.1f} decisions/s "
             f"({result.ratio_to_reference:.2f}x reference), {result.ticks_per_decision:.0f} ticks/decision, "
-            f"outside physics {100 * result.outside_physics_share:.0f}% (< 1/3: {_goal_text(result)}), "
+            f"outside physics {100 * result.outside_physics_share:.0f}% (goal met: {_goal_text(result)}), "
             f"{result.decisions} decisions in {result.wall_s:.1f} s")  # fmt: skip
 
 
 TABLE_COLUMNS: tuple[tuple[str, Callable[[ConfigResult], str]], ...] = (
     ("config", lambda r: r.config),
+    ("observations", lambda r: r.observations),
     ("dec/s", lambda r: f"{r.decisions_per_s:.1f}"),
     ("ticks/s", lambda r: f"{r.ticks_per_s:.0f}"),
     ("ticks/dec", lambda r: f"{r.ticks_per_decision:.1f}"),
@@ -365,7 +402,7 @@ TABLE_COLUMNS: tuple[tuple[str, Callable[[ConfigResult], str]], ...] = (
     ("ref dec/s", lambda r: f"{r.reference_decisions_per_s:.1f}"),
     ("ref ticks/dec", lambda r: f"{r.reference_ticks_per_decision:.0f}"),
     ("ratio", lambda r: f"{r.ratio_to_reference:.2f}"),
-    ("outside physics < 1/3", _goal_text),
+    ("goal met", _goal_text),
 )
 
 
@@ -411,7 +448,7 @@ def write_json(path: Path, results: Sequence[ConfigResult], settings: dict[str, 
         "machine": machine_info(),
         "settings": settings,
         "reference_source": REFERENCE_SOURCE,
-        "goal": "issue 2: with ground-truth observations, outside-physics share < 1/3 on every 4-robot configuration",
+        "goals": {mode: dataclasses.asdict(goal) for mode, goal in GOALS.items()},
         "results": [dataclasses.asdict(r) for r in results],
     }
     path.write_text(json.dumps(payload, indent=2) + "\n")
@@ -423,6 +460,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seconds", type=float, default=20.0, help="wall seconds per pass and configuration")
     parser.add_argument("--configs", nargs="+", choices=list(CONFIGS), default=list(CONFIGS), metavar="NAME",
                         help=f"configurations to run (default: all): {', '.join(CONFIGS)}")  # fmt: skip
+    parser.add_argument("--observations", nargs="+", choices=OBSERVATION_MODES, default=list(OBSERVATION_MODES),
+                        help="observation modes: ground_truth (issue 2's goal), raycast (the default camera), "
+                             "render (the reference's rendered camera)")  # fmt: skip
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="JSON results path")
     parser.add_argument("--repeats", type=int, default=1, help="passes per configuration; the best is reported")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes and the random actions")
@@ -438,15 +478,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the selected configurations one after another in this process, print the table, write the JSON."""
     args = parse_args(argv)
     results = []
-    for index, name in enumerate(args.configs, start=1):
+    runs = [(mode, name) for mode in args.observations for name in args.configs]
+    for index, (mode, name) in enumerate(runs, start=1):
         result = benchmark_config(CONFIGS[name], args.seconds, args.repeats, args.seed,
-                                  max_decisions=args.max_decisions)  # fmt: skip
+                                  max_decisions=args.max_decisions, observations=mode)  # fmt: skip
         results.append(result)
-        print(progress_line(index, len(args.configs), result), flush=True)
+        print(progress_line(index, len(runs), result), flush=True)
     print()
     print(format_table(results))
     settings = {"seconds": args.seconds, "repeats": args.repeats, "seed": args.seed,
-                "max_decisions": args.max_decisions, "configs": list(args.configs)}  # fmt: skip
+                "max_decisions": args.max_decisions, "configs": list(args.configs),
+                "observations": list(args.observations)}  # fmt: skip
     write_json(args.output, results, settings)
     print(f"\nwrote {args.output}")
     return 0

@@ -65,12 +65,13 @@ def test_benchmark_config_result_and_table():
     assert len(result.reset_s_samples) == 2 and result.reset_s_mean > 0
     assert result.ratio_to_reference == result.decisions_per_s / CONFIG.reference.decisions_per_s
     table = bench_env.format_table([result])
-    assert CONFIG.name in table and "outside physics < 1/3" in table and "n/a" in table
+    assert CONFIG.name in table and "goal met" in table and "n/a" in table
 
 
 def test_command_writes_json(tmp_path):
     output = tmp_path / "out" / "bench.json"
-    argv = ["--seconds", "30", "--configs", CONFIG.name, "--output", str(output), "--max-decisions", "10"]
+    argv = ["--seconds", "30", "--configs", CONFIG.name, "--output", str(output), "--max-decisions", "10",
+            "--observations", "ground_truth"]
     result = subprocess.run([sys.executable, "-m", "benchmarks.bench_env", *argv], cwd=ROOT, capture_output=True,
                             text=True, timeout=300)  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
@@ -79,5 +80,6 @@ def test_command_writes_json(tmp_path):
     assert {"timestamp", "machine", "settings", "results"} <= set(payload)
     assert {"platform", "python", "pybullet", "cpu_count"} <= set(payload["machine"])
     (row,) = payload["results"]
+    assert row["observations"] == "ground_truth"
     assert row["config"] == CONFIG.name and row["decisions"] == 10
     assert set(RESULT_KEYS) <= set(row)
