@@ -22,9 +22,10 @@ from sim_env.layouts.base import RECEPTACLE_SIZE, WALL_HEIGHT
 from sim_env.mapping.camera import UNKNOWN, CameraSpec, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
-from sim_env.mapping.raster import fill_convex, fill_polygons, object_polygons, robot_footprint, to_cv_fill_points
+from sim_env.mapping.raster import fill_polygons, object_polygons, to_cv_fill_points
 from sim_env.robots.spec import (
     BACKPACK_OFFSET,
+    BACKPACK_RADIUS,
     BASE_HEIGHT,
     CARRY_HEIGHT,
     HALF_WIDTH,
@@ -147,18 +148,25 @@ def robot_profile(robot: Robot) -> list[tuple[np.ndarray, int]]:
     spec = robot.spec
 
     def box(back: float, front: float, half: float) -> np.ndarray:
-        local = np.array([(back, -half), (front, -half), (front, half), (back, half)])
-        return np.stack([x + local[:, 0] * c - local[:, 1] * s, y + local[:, 0] * s + local[:, 1] * c], axis=1)
+        return np.array([(x + u * c - v * s, y + u * s + v * c)
+                         for u, v in ((back, -half), (front, -half), (front, half), (back, half))])  # fmt: skip
 
     top_front = BACKPACK_OFFSET + TOP_LENGTH
-    parts = [(box(top_front, spec.end_effector_location, HALF_WIDTH), CODE_ROBOT_BASE)]
-    footprint = robot_footprint(spec, (x, y, h), False)
-    parts.append((box(BACKPACK_OFFSET, top_front, HALF_WIDTH), CODE_ROBOT))
-    parts.append((footprint.polygons()[-1], CODE_ROBOT))  # the backpack
+    disk = _BACKPACK_CIRCLE
+    backpack = np.array([(x + u * c - v * s, y + u * s + v * c) for u, v in disk])
+    parts = [
+        (box(top_front, spec.end_effector_location, HALF_WIDTH), CODE_ROBOT_BASE),
+        (box(BACKPACK_OFFSET, top_front, HALF_WIDTH), CODE_ROBOT),
+        (backpack, CODE_ROBOT),
+    ]
     if robot.carrying:
         parts.append((box(spec.carry_forward - OBJECT_HALF, spec.carry_forward + OBJECT_HALF, OBJECT_HALF),
                       CODE_CARRIED))  # fmt: skip
     return parts
+
+
+_BACKPACK_CIRCLE = [(BACKPACK_OFFSET + BACKPACK_RADIUS * math.cos(a), BACKPACK_RADIUS * math.sin(a))
+                    for a in np.linspace(0, 2 * math.pi, 24, endpoint=False)]  # fmt: skip
 
 
 class RaycastCamera:
@@ -230,20 +238,16 @@ class RaycastCamera:
         elevation = np.arctan2(z - spec.height, horizontal)
         return points.astype(np.float32), z, k, m, elevation.astype(np.float32)
 
-    def _segments(self, sim: Simulation, viewer: Robot) -> np.ndarray:
+    def _segments(self, sim: Simulation, squares: np.ndarray, profiles) -> np.ndarray:
         """Every outline edge of the scene as (S, 2, 2) world segments: obstacles, objects, other robots."""
         key = sim.layout  # the object itself: an id() could be reused by the next episode's layout
         if getattr(self, "_static_segments", (None,))[0] is not key:
             polys = sim.layout.obstacle_polygons(include_walls=True)
             self._static_segments = (key, np.concatenate([polygon_edges(p) for p in polys]))
         parts = [self._static_segments[1]]
-        available = sim.objects.available()
-        if len(available):
-            squares = object_polygons(sim.objects.poses(available))  # (n, 4, 2)
+        if len(squares):
             parts.append(np.stack([squares, np.roll(squares, -1, axis=1)], axis=2).reshape(-1, 2, 2))
-        for r in sim.robots:
-            if r is not viewer:
-                parts += [polygon_edges(p) for p, _ in robot_profile(r)]
+        parts += [polygon_edges(p) for p, _ in profiles]
         return np.concatenate(parts)
 
     @staticmethod
@@ -264,17 +268,40 @@ class RaycastCamera:
 
     # -- per capture ----------------------------------------------------------------------------------------
     def scene_codes(self, sim: Simulation, viewer: Robot) -> np.ndarray:
-        """The scene as codes on the map grid: the static room, then objects and the other robots."""
-        grid = self.scene_grid(sim)
-        codes = self._static_codes(sim).copy()
-        available = sim.objects.available()
-        if len(available):
-            fill_convex(codes, grid, object_polygons(sim.objects.poses(available)), CODE_OBJECT)
-        for r in sim.robots:
-            if r is not viewer:
-                for poly, code in robot_profile(r):
-                    cv2.fillPoly(codes, [to_cv_fill_points(grid, poly)], code, cv2.LINE_8, 4)
+        """The scene as codes on the fine grid: the static room, then objects and the other robots (a copy)."""
+        squares, profiles = self._dynamic_shapes(sim, viewer)
+        work, boxes = self._draw_dynamic(sim, squares, profiles)
+        codes = work.copy()
+        self._restore(sim, boxes)
         return codes
+
+    def _dynamic_shapes(self, sim: Simulation, viewer: Robot):
+        """Object squares (n, 4, 2) and the other robots' (polygon, code) parts, read once per capture."""
+        available = sim.objects.available()
+        squares = object_polygons(sim.objects.poses(available)) if len(available) else np.zeros((0, 4, 2))
+        profiles = [part for r in sim.robots if r is not viewer for part in robot_profile(r)]
+        return squares, profiles
+
+    def _draw_dynamic(self, sim: Simulation, squares: np.ndarray, profiles) -> tuple[np.ndarray, list]:
+        """Draw the moving things into the reusable scene buffer; returns it and the boxes to restore after."""
+        grid = self.scene_grid(sim)
+        static = self._static_codes(sim)
+        work = self._work
+        polygons = [(pts, CODE_OBJECT) for pts in to_cv_fill_points(grid, squares)] if len(squares) else []
+        polygons += [(to_cv_fill_points(grid, poly), code) for poly, code in profiles]
+        boxes = []
+        rows, cols = static.shape
+        for pts, code in polygons:
+            cv2.fillPoly(work, [pts], code, cv2.LINE_8, 4)
+            lo = np.maximum((pts.min(axis=0) >> 4) - 1, 0)
+            hi = (pts.max(axis=0) >> 4) + 2
+            boxes.append((lo[1], min(hi[1], rows), lo[0], min(hi[0], cols)))
+        return work, boxes
+
+    def _restore(self, sim: Simulation, boxes) -> None:
+        static = self._static_codes(sim)
+        for r0, r1, c0, c1 in boxes:
+            self._work[r0:r1, c0:c1] = static[r0:r1, c0:c1]
 
     def scene_grid(self, sim: Simulation) -> MapGrid:
         """A grid SCENE_UPSAMPLE times finer than the maps: occluder edges near the camera cast shadows far away,
@@ -299,6 +326,7 @@ class RaycastCamera:
                 square = np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h), (rx - h, ry + h)])
                 fill_polygons(codes, grid, [square], CODE_RECEPTACLE)
             self._static = cached = (key, codes)
+            self._work = codes.copy()  # drawn into per capture and restored box by box
         return cached[1]
 
     def capture(self, sim: Simulation, robot: Robot) -> LayeredCapture:
@@ -314,7 +342,8 @@ class RaycastCamera:
         along, left = polar["along"], polar["left"]
         map_x = along * np.float32(c * ppm) - left * np.float32(s * ppm) + np.float32(cols / 2 - 0.5 + ex * ppm)
         map_y = along * np.float32(-s * ppm) - left * np.float32(c * ppm) + np.float32(rows / 2 - 0.5 - ey * ppm)
-        scene_map = self.scene_codes(sim, robot)
+        squares, profiles = self._dynamic_shapes(sim, robot)
+        scene_map, boxes = self._draw_dynamic(sim, squares, profiles)
         codes = cv2.remap(scene_map, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                           borderValue=CODE_OBSTACLE)  # fmt: skip
         heights = CODE_HEIGHT_32.take(codes)
@@ -339,10 +368,20 @@ class RaycastCamera:
         ranges = polar["ranges"][m_seen]
         ca, sa = polar["cos"][k_seen, 0], polar["sin"][k_seen, 0]
         unit_x, unit_y = ca * c - sa * s, ca * s + sa * c
-        face = self._face_distance(scene_map, scene, ex, ey, unit_x[rises], unit_y[rises],
-                                   ranges[rises] - polar["step"], ranges[rises], seen_heights[rises])
-        face, normal, segment = exact_faces(self._segments(sim, robot), ex, ey, unit_x[rises], unit_y[rises],
-                                            face, polar["step"])  # fmt: skip
+        face = self._face_distance(
+            scene_map,
+            scene,
+            ex,
+            ey,
+            unit_x[rises],
+            unit_y[rises],
+            ranges[rises] - polar["step"],
+            ranges[rises],
+            seen_heights[rises],
+        )
+        self._restore(sim, boxes)
+        face, normal, segment = exact_faces(self._segments(sim, squares, profiles), ex, ey, unit_x[rises],
+                                            unit_y[rises], face, polar["step"])  # fmt: skip
         # Face points scatter about the face plane, so both the face's cell and the one in front get them.
         px, py = ex + unit_x * ranges, ey + unit_y * ranges
         fx = ex + unit_x[rises] * face + normal[:, 0] * FACE_OFFSET
