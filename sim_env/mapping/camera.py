@@ -58,6 +58,12 @@ class CameraSpec:
         shape = (self.height_px, self.width_px)
         return np.broadcast_to(u[None], shape), np.broadcast_to(v[:, None], shape)
 
+    @cached_property
+    def flat_tangents(self) -> tuple[np.ndarray, np.ndarray]:
+        """:attr:`tangents` flattened (row-major, as PyBullet returns images), float32."""
+        tu, tv = self.tangents
+        return tu.ravel().astype(np.float32), tv.ravel().astype(np.float32)
+
     def frame(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Eye position and the forward, right and up unit vectors of the camera for a robot pose."""
         x, y, h = pose
@@ -89,13 +95,16 @@ class Capture:
 
         Points are written from low to high, so per cell the highest point of the frame wins (reference §5.4).
         """
-        order = np.argsort(self.points[:, 2], kind="stable")
-        i, j = grid.world_to_pixel(self.points[order, :2])
+        i, j = grid.world_to_pixel(self.points[:, :2])
         cells = i * grid.shape[1] + j
-        # The last (highest) point per cell: its first occurrence in the reversed order.
-        _, first = np.unique(cells[::-1], return_index=True)
-        keep = len(cells) - 1 - first
-        return [(cells[keep], self.values[order][keep], self.obstacle[order][keep])]
+        # One sort by (cell, height): the fraction orders points within a cell, the last one per cell is the
+        # highest (several times faster than sorting by height and then finding unique cells).
+        z = self.points[:, 2]
+        span = float(z.max() - z.min()) if len(z) else 0.0
+        order = np.argsort(cells + (z - (z.min() if len(z) else 0.0)) * (0.999 / (span + 1e-12)))
+        ordered = cells[order]
+        last = order[np.flatnonzero(np.diff(ordered, append=-1) != 0)]
+        return [(cells[last], self.values[last], self.obstacle[last])]
 
 
 @dataclass
@@ -150,24 +159,25 @@ class RenderedCamera:
 
     def capture(self, sim: Simulation, robot: Robot) -> Capture:
         spec = self.spec
-        pose = robot.pose()
-        classes = sim.classes
-        eye, forward, _, up = spec.frame(pose)
-        _, rays = spec.rays(pose)
+        eye, forward, right, up = spec.frame(robot.pose())
         view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
         _, _, _, depth_buffer, segmentation = p.getCameraImage(
             spec.width_px, spec.height_px, view, spec.projection, renderer=p.ER_TINY_RENDERER,
             physicsClientId=self.client,
         )  # fmt: skip
-        buffer = np.asarray(depth_buffer, np.float64).reshape(spec.height_px, spec.width_px)
-        seg = np.asarray(segmentation, np.int64).reshape(spec.height_px, spec.width_px)
+        buffer = np.asarray(depth_buffer, np.float32).ravel()
+        seg = np.asarray(segmentation, np.int32).ravel()
         depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
-        points = eye + depth[..., None] * rays
-        values, obstacle = classes.lookup(seg.ravel())
+        tu, tv = spec.flat_tangents
+        # Per component: point = eye + depth (forward + tu right + tv up), without (H, W, 3) temporaries.
+        points = np.empty((len(depth), 3), np.float32)
+        for axis in range(3):
+            points[:, axis] = eye[axis] + depth * (forward[axis] + tu * right[axis] + tv * up[axis])
+        values, obstacle = sim.classes.lookup(seg)
         # Rays that hit nothing within the far plane are written as unknown at their 1 m point (reference §5.4).
-        far = (seg.ravel() < 0) | (depth.ravel() >= spec.far * 0.9999)
+        far = (seg < 0) | (depth >= spec.far * 0.9999)
         values = np.where(far, UNKNOWN, values)
-        return Capture(points.reshape(-1, 3), values, obstacle & ~far)
+        return Capture(points, values, obstacle & ~far)
 
 
 def _raycast(spec: CameraSpec, sim: Simulation):
