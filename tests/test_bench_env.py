@@ -70,8 +70,18 @@ def test_benchmark_config_result_and_table():
 
 def test_command_writes_json(tmp_path):
     output = tmp_path / "out" / "bench.json"
-    argv = ["--seconds", "30", "--configs", CONFIG.name, "--output", str(output), "--max-decisions", "10",
-            "--observations", "ground_truth"]
+    argv = [
+        "--seconds",
+        "30",
+        "--configs",
+        CONFIG.name,
+        "--output",
+        str(output),
+        "--max-decisions",
+        "10",
+        "--observations",
+        "ground_truth",
+    ]
     result = subprocess.run([sys.executable, "-m", "benchmarks.bench_env", *argv], cwd=ROOT, capture_output=True,
                             text=True, timeout=300)  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
