@@ -50,6 +50,8 @@ CODES_BY_HEIGHT = [int(k) for k in np.argsort(CODE_HEIGHT, kind="stable")]
 CODE_HEIGHT_32 = CODE_HEIGHT.astype(np.float32)
 AZIMUTH_SAMPLES = 384  # 0.32 degrees: under 7 mm apart at the far plane, less than a map cell
 RANGE_STEP_PX = 0.5
+FAR_RANGE_STEP_PX = 0.75
+NEAR_RANGE = 0.4
 SCENE_UPSAMPLE = 8
 GRAZING_SPACING = 0.004  # face points at most 4 mm apart
 GRAZING_MAX_GAP = 0.1  # farther apart, neighbouring azimuths meet different parts of the scene
@@ -65,9 +67,10 @@ def polygon_edges(polygon: np.ndarray) -> np.ndarray:
 
 
 def exact_faces(segments: np.ndarray, ex: float, ey: float, ux: np.ndarray, uy: np.ndarray, estimate: np.ndarray,
-                tolerance: float) -> np.ndarray:  # fmt: skip
+                tolerance: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Refine face distances along rays from (ex, ey) to the nearest outline edge within ``tolerance`` of the
     estimate (the sampled scene is millimetre-coarse; the geometry is exact). Rays with no such edge keep it.
+    Returns the distances, the met edges' normals (facing the eye) and their indices (-1: none).
 
     Each edge is tested only against the rays whose directions fall within the angle it spans from the eye.
     """
@@ -100,7 +103,8 @@ def exact_faces(segments: np.ndarray, ex: float, ey: float, ux: np.ndarray, uy: 
     denom = px * d[:, 1] - py * d[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]) / denom
-    valid = (np.abs(denom) > 1e-12) & (np.abs(t - estimate[ray_index]) <= tolerance)
+    tolerance = np.broadcast_to(np.asarray(tolerance, dtype=np.float64), estimate.shape)
+    valid = (np.abs(denom) > 1e-12) & (np.abs(t - estimate[ray_index]) <= tolerance[ray_index])
     best = np.full(len(ux), np.inf)
     np.minimum.at(best, ray_index[valid], t[valid])
     # The normal of the edge each ray meets (facing the eye); rays with no exact edge face straight back.
@@ -201,7 +205,12 @@ class RaycastCamera:
                 continue
             elevation = np.arctan2(vertical[inside], np.hypot(along[inside], xt[inside]))
             low[k], high[k] = elevation.min(), elevation.max()
-        ranges = np.arange(1, int(MAX_RANGE * self.ppm / RANGE_STEP_PX) + 1) * (RANGE_STEP_PX / self.ppm)
+        # Fine steps near the camera, where occluder edges decide shadows far away; coarser beyond, where the
+        # samples only need to visit every map cell.
+        near_step, far_step = RANGE_STEP_PX / self.ppm, FAR_RANGE_STEP_PX / self.ppm
+        near = np.arange(1, int(NEAR_RANGE / near_step) + 1) * near_step
+        ranges = np.concatenate([near, np.arange(near[-1] + far_step, MAX_RANGE + 1e-9, far_step)])
+        steps = np.diff(np.concatenate([[0.0], ranges]))
         relative = CODE_HEIGHT[:, None] - spec.height  # (codes, 1)
         elevation_by_code = np.arctan2(relative, ranges[None]).astype(np.float32)  # (codes, ranges)
         ca, sa = np.cos(azimuths)[:, None], np.sin(azimuths)[:, None]
@@ -219,7 +228,7 @@ class RaycastCamera:
             "sin": sa.astype(np.float32),
             "range_index": np.arange(len(ranges)),
             "ranges": ranges,
-            "step": RANGE_STEP_PX / self.ppm,
+            "steps": steps,
             "far": self._far_points(azimuths, ranges),
         }
 
@@ -375,13 +384,13 @@ class RaycastCamera:
             ey,
             unit_x[rises],
             unit_y[rises],
-            ranges[rises] - polar["step"],
+            ranges[rises] - polar["steps"][m_seen[rises]],
             ranges[rises],
             seen_heights[rises],
         )
         self._restore(sim, boxes)
         face, normal, segment = exact_faces(self._segments(sim, squares, profiles), ex, ey, unit_x[rises],
-                                            unit_y[rises], face, polar["step"])  # fmt: skip
+                                            unit_y[rises], face, polar["steps"][m_seen[rises]])  # fmt: skip
         # Face points scatter about the face plane, so both the face's cell and the one in front get them.
         px, py = ex + unit_x * ranges, ey + unit_y * ranges
         fx = ex + unit_x[rises] * face + normal[:, 0] * FACE_OFFSET
