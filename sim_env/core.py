@@ -364,16 +364,18 @@ class Simulation:
         own = None
         for body, _ in near:
             if body in obstacles:
-                kind = 1
+                is_obstacle = True
             elif (o := owner.get(body)) is not None and o is not robot:
-                kind = 2
+                is_obstacle = False
             else:
                 continue
             if own is None:
                 own = robot.collision_bodies
-            if any(p.getContactPoints(b, body, physicsClientId=cid) for b in own):
-                if kind == 1:
-                    obstacle = True
-                else:
-                    other = True
+            for b in own:
+                if p.getContactPoints(b, body, physicsClientId=cid):
+                    if is_obstacle:
+                        obstacle = True
+                    else:
+                        other = True
+                    break
         return obstacle, other

@@ -1,5 +1,8 @@
 """The README's main job until the learner lands: one seeded random-action episode, saved as a GIF with statistics.
 
+Each robot sees through its own camera and gets the others' intentions as a spatial intention map (the paper's
+method); the GIF shows the scene with every robot's intended path, observation.png one agent's channels.
+
 python -m sim_env.demo --team lifting_4 --layout small_empty --seed 0
 """
 
@@ -12,25 +15,32 @@ from pathlib import Path
 import numpy as np
 
 import sim_env
+from sim_env.rendering import observation_image
 
 
-def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, frame_every: int):
+def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, frame_every: int,
+                intention: str = "ramp"):  # fmt: skip
     """Run one episode with uniformly random actions; returns (frames, statistics)."""
     try:
         from tqdm import tqdm
     except ImportError:  # progress is a nicety; the job still runs without it
         tqdm = None
-    env = sim_env.parallel_env(team=team, layout=layout, task=task, render_mode="rgb_array", max_cycles=max_steps)
-    env.reset(seed=seed)
+    env = sim_env.parallel_env(team=team, layout=layout, task=task, intention=intention, render_mode="rgb_array",
+                               max_cycles=max_steps)  # fmt: skip
+    observations, infos = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     frames = [env.render()]
+    picture = None
     returns = dict.fromkeys(env.possible_agents, 0.0)
     bar = tqdm(total=max_steps, unit="decision", desc=f"{team} {layout}") if tqdm else None
     steps = 0
     infos = {}
     while env.agents:
         actions = {a: int(rng.integers(env.action_space(a).n)) for a in env.agents}
-        _, rewards, terminations, truncations, infos = env.step(actions)
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+        ready = [a for a in env.agents if infos[a]["ready"]]
+        if ready and steps == max_steps // 2:  # one agent's view mid-episode, channel by channel
+            picture = observation_image(observations[ready[0]], env.channel_names(ready[0]))
         for a, r in rewards.items():
             returns[a] += r
         steps += 1
@@ -54,12 +64,13 @@ def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, fr
         "returns": {a: round(v, 4) for a, v in returns.items()},
     }
     env.close()
-    return frames, stats
+    return frames, stats, picture
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--team", default="lifting_4", help="robot team, e.g. lifting_4 or lifting_2_throwing_2")
+    parser.add_argument("--intention", default="ramp", choices=sim_env.INTENTIONS, help="intention map encoding")
     parser.add_argument("--layout", default="small_empty", choices=sim_env.LAYOUTS.names())
     parser.add_argument("--task", default=None, choices=sim_env.TASKS, help="default: rescue for rescue teams")
     parser.add_argument("--seed", type=int, default=0)
@@ -68,7 +79,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--output", type=Path, default=Path("outputs/demo"))
     args = parser.parse_args(argv)
     task = args.task or ("rescue" if args.team.startswith("rescue") else "foraging")
-    frames, stats = run_episode(args.team, args.layout, task, args.seed, args.max_steps, args.frame_every)
+    frames, stats, picture = run_episode(args.team, args.layout, task, args.seed, args.max_steps, args.frame_every,
+                                         args.intention)  # fmt: skip
     args.output.mkdir(parents=True, exist_ok=True)
     gif = args.output / "episode.gif"
     try:
@@ -76,11 +88,14 @@ def main(argv: list[str] | None = None) -> None:
     except ImportError as e:
         raise SystemExit("writing the GIF needs imageio: pip install 'spatial-intention-maps[viz]'") from e
     iio.imwrite(gif, np.stack(frames), duration=125, loop=0)
+    if picture is not None:
+        iio.imwrite(args.output / "observation.png", picture)
     (args.output / "stats.json").write_text(json.dumps(stats, indent=2))
     width = max(len(k) for k in stats)
     for key, value in stats.items():
         print(f"{key:<{width}}  {value}")
-    print(f"wrote {gif} ({len(frames)} frames) and {args.output / 'stats.json'}")
+    extra = f", {args.output / 'observation.png'}" if picture is not None else ""
+    print(f"wrote {gif} ({len(frames)} frames){extra} and {args.output / 'stats.json'}")
 
 
 if __name__ == "__main__":
