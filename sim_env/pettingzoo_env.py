@@ -211,7 +211,11 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         for r in sim.robots:
             intention = np.full((MAX_INTENTION_WAYPOINTS, 2), np.nan, np.float32)
             if r.state is not RobotState.IDLE and len(r.intention):
-                path = r.intention[:MAX_INTENTION_WAYPOINTS]
+                path = r.intention
+                if len(path) > MAX_INTENTION_WAYPOINTS:  # never seen in these rooms; say so rather than hide it
+                    gymnasium.logger.warn(f"{r.name}'s path has {len(path)} waypoints; infos carry the first "
+                                          f"{MAX_INTENTION_WAYPOINTS - 1} and the selected point")  # fmt: skip
+                    path = np.vstack([path[: MAX_INTENTION_WAYPOINTS - 1], path[-1:]])
                 intention[: len(path)] = path
             infos[r.name] = {
                 "ready": r is sim.ready,
