@@ -38,23 +38,16 @@ class RobotBody:
             (p.GEOM_BOX, dict(halfExtents=(TOP_LENGTH / 2, HALF_WIDTH, HEIGHT / 2)),
              (BACKPACK_OFFSET + TOP_LENGTH / 2, 0, HEIGHT / 2)),
         ]  # fmt: skip
-        col = p.createCollisionShapeArray(
-            shapeTypes=[s[0] for s in shapes],
-            radii=[s[1].get("radius", 0) for s in shapes],
-            lengths=[s[1].get("height", 0) for s in shapes],
-            halfExtents=[s[1].get("halfExtents", (0, 0, 0)) for s in shapes],
-            collisionFramePositions=[s[2] for s in shapes],
-            physicsClientId=cid,
-        )
-        vis = p.createVisualShapeArray(
-            shapeTypes=[s[0] for s in shapes],
-            radii=[s[1].get("radius", 0) for s in shapes],
-            lengths=[s[1].get("height", 0) for s in shapes],
-            halfExtents=[s[1].get("halfExtents", (0, 0, 0)) for s in shapes],
-            visualFramePositions=[s[2] for s in shapes],
-            rgbaColors=[spec.color] * 3,
-            physicsClientId=cid,
-        )
+        geometry = {
+            "shapeTypes": [s[0] for s in shapes],
+            "radii": [s[1].get("radius", 0) for s in shapes],
+            "lengths": [s[1].get("height", 0) for s in shapes],
+            "halfExtents": [s[1].get("halfExtents", (0, 0, 0)) for s in shapes],
+            "physicsClientId": cid,
+        }
+        frames = [s[2] for s in shapes]
+        col = p.createCollisionShapeArray(**geometry, collisionFramePositions=frames)
+        vis = p.createVisualShapeArray(**geometry, visualFramePositions=frames, rgbaColors=[spec.color] * 3)
         orn = yaw_quaternion(heading)
         self.body_id = p.createMultiBody(MASS, col, vis, (xy[0], xy[1], 0.0), orn, physicsClientId=cid)
         self.constraint_id = p.createConstraint(
