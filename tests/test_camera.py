@@ -147,3 +147,20 @@ def test_raycast_camera_maps_match_in_an_episode():
         seen = a.sim.maps[ra.index].overhead > 0
         same = b.sim.maps[rb.index].overhead[seen] == a.sim.maps[ra.index].overhead[seen]
         assert same.mean() > 0.9
+
+
+def test_a_view_with_no_face_in_it_is_captured():
+    """Looking at open floor only (no wall, object or robot rises in view) must not fail."""
+    s = Scenario("lifting_1", partial_observations=True)
+    s.place(robots=[((-0.4, 0.0), 0.0)], spare=False)
+    sim, robot = s.sim, s.sim.robots[0]
+    # A camera far plane of 0.2 m sees floor only.
+    from dataclasses import replace
+
+    from sim_env.mapping.raycast import RaycastCamera
+
+    camera = RaycastCamera(replace(sim.camera.spec, far=0.2), sim.grid.pixels_per_metre)
+    grid_map = CameraMap(sim.grid, robot.spec.radius)
+    grid_map.integrate(camera.capture(sim, robot))
+    assert np.count_nonzero(grid_map.overhead) > 0
+    assert not grid_map.occupancy.any()

@@ -55,10 +55,6 @@ class IntentionInputs:
                 names += [f"intention_slot_{k}_right", f"intention_slot_{k}_forward"]
         return tuple(names)
 
-    def num_spatial(self) -> int:
-        """How many of :meth:`names` are maps (cropped with the scene); the rest are constants."""
-        return len(self.names()) - (2 * self.num_others if self.channels == "nonspatial" else 0)
-
     def maps(self, senders: Sequence[Sender], grid: MapGrid) -> list[np.ndarray]:
         """The global-frame maps, in :meth:`names` order; ``senders`` are the other agents, closest first."""
         active = [s for s in senders if s.path is not None]

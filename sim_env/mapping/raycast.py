@@ -262,6 +262,8 @@ class RaycastCamera:
     @staticmethod
     def _face_distance(scene_map, scene: MapGrid, ex, ey, ux, uy, near, far, height) -> np.ndarray:
         """Bisect where each ray (from the eye along (ux, uy)) first meets a cell at least ``height`` tall."""
+        if len(near) == 0:  # nothing rises in view (OpenCV refuses empty maps)
+            return np.asarray(far, dtype=np.float64)
         rows, cols = scene.shape
         ppm = scene.pixels_per_metre
         for _ in range(FACE_BISECTIONS):
@@ -276,14 +278,6 @@ class RaycastCamera:
         return far
 
     # -- per capture ----------------------------------------------------------------------------------------
-    def scene_codes(self, sim: Simulation, viewer: Robot) -> np.ndarray:
-        """The scene as codes on the fine grid: the static room, then objects and the other robots (a copy)."""
-        squares, profiles = self._dynamic_shapes(sim, viewer)
-        work, boxes = self._draw_dynamic(sim, squares, profiles)
-        codes = work.copy()
-        self._restore(sim, boxes)
-        return codes
-
     def _dynamic_shapes(self, sim: Simulation, viewer: Robot):
         """Object squares (n, 4, 2) and the other robots' (polygon, code) parts, read once per capture."""
         available = sim.objects.available()

@@ -65,6 +65,3 @@ class RobotSpec:
     def drop_forward(self) -> float:
         """Forward offset at which a dropped object is released (and judged for the receptacle)."""
         return self.end_effector_location + 0.008 + OBJECT_HALF
-
-    def cspace_radius_px(self, pixels_per_metre: int) -> int:
-        return math.floor(self.radius * pixels_per_metre)

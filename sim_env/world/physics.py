@@ -86,9 +86,6 @@ class World:
         return self._box((xy[0], xy[1], OBJECT_HALF), half, OBJECT_COLOR, mass=OBJECT_MASS, yaw=yaw)
 
     # -- queries ---------------------------------------------------------------------------------------------
-    def position(self, body: int) -> tuple[float, float, float]:
-        return p.getBasePositionAndOrientation(body, physicsClientId=self.client)[0]
-
     def teleport(self, body: int, xyz: tuple[float, float, float], yaw: float = 0.0) -> None:
         p.resetBasePositionAndOrientation(body, xyz, yaw_quaternion(yaw), physicsClientId=self.client)
         p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
