@@ -185,19 +185,17 @@ class Simulation:
         self.ticks += ticks
         self._process_objects(tracked, start)
         self._select_ready()
-        if self.ready is not None:
-            self.capture(self.ready)  # the deciding robot looks before it chooses (reference §4 step 6)
         if any(r.objects_this_action for r in robots):
             self.inactivity = 0
         else:
             self.inactivity += 1
         terminated = self.objects.num_removed == len(self.objects)
         truncated = self.inactivity >= self.config.inactivity_cutoff_per_robot * len(robots)
-        if self.config.max_cycles is not None and self.decisions >= self.config.max_cycles:
-            truncated = True
         if terminated or truncated:
             for r in robots:
                 r.stop()
+        elif self.ready is not None:
+            self.capture(self.ready)  # the deciding robot looks before it chooses (reference §4 step 6)
         return StepOutcome(ticks, terminated, truncated and not terminated)
 
     def _process_objects(self, tracked: np.ndarray, start: np.ndarray | None) -> None:

@@ -148,6 +148,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         outcome = self.sim.advance()
         self._steps += 1
         truncated = outcome.truncated
+        # max_cycles lives here (not in the simulator): it counts env steps, and PettingZoo's tests set it.
         if self.max_cycles is not None and self._steps >= self.max_cycles and not outcome.terminated:
             truncated = True
             for r in self.sim.robots:
