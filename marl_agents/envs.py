@@ -1,0 +1,200 @@
+"""Env workers: each env steps in its own process (or in this one when there is one), round robin.
+
+One timestep = one env step in one worker (reference §8.6): the learner reads worker k's last result, chooses the
+ready agent's action, sends it, and moves to worker k + 1 while worker k steps. Workers run concurrently with the
+learner; the order of everything the learner sees is fixed, so runs are reproducible.
+
+Every worker seeds episode e from ``(seed, worker, e)`` and logs the episode's actions; a checkpoint keeps that log
+and a resume replays it on a fresh env (the simulator is deterministic), so training resumes exactly mid-episode.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class StepResult:
+    """What the learner needs of one env step (or of a reset: no rewards, ``done`` False)."""
+
+    observations: dict[str, np.ndarray]
+    rewards: dict[str, float]
+    terminations: dict[str, bool]
+    truncations: dict[str, bool]
+    infos: dict[str, dict]
+    # When the step ended an episode, the worker has already reset; these are the new episode's first results.
+    next_episode: StepResult | None = None
+    episode: int = 0
+
+    @property
+    def done(self) -> bool:
+        return any(self.terminations.values()) or any(self.truncations.values())
+
+    @property
+    def ready_agent(self) -> str | None:
+        return next((a for a, info in self.infos.items() if info["ready"]), None)
+
+
+def episode_seed(seed: int, worker: int, episode: int) -> int:
+    return int(np.random.SeedSequence([seed, worker, episode]).generate_state(1)[0])
+
+
+@dataclass
+class EnvRunner:
+    """One env, its episode counter and the current episode's action log."""
+
+    env_kwargs: dict[str, Any]
+    seed: int
+    worker: int
+    episode: int = 0
+    actions: list[dict[str, int]] = field(default_factory=list)
+    # The episode that just ended, until the new one's first action: a snapshot then replays it, so a resume sees
+    # the episode-ending step (and its transitions), not just the new episode's reset.
+    finished: dict | None = None
+
+    def __post_init__(self) -> None:
+        import sim_env
+
+        kwargs = dict(self.env_kwargs)
+        experiment = kwargs.pop("experiment")
+        self.env = sim_env.parallel_env(experiment, **kwargs)
+
+    def reset(self) -> StepResult:
+        self.actions = []
+        observations, infos = self.env.reset(seed=episode_seed(self.seed, self.worker, self.episode))
+        return StepResult(observations, {}, {}, {}, infos, episode=self.episode)
+
+    def step(self, actions: dict[str, int]) -> StepResult:
+        self.finished = None
+        self.actions.append(dict(actions))
+        result = StepResult(*self.env.step(actions), episode=self.episode)
+        if result.done:
+            self.finished = self.snapshot()
+            self.episode += 1
+            result.next_episode = self.reset()
+        return result
+
+    def snapshot(self) -> dict:
+        if self.finished is not None:
+            return {"episode": self.finished["episode"], "actions": [dict(a) for a in self.finished["actions"]]}
+        return {"episode": self.episode, "actions": [dict(a) for a in self.actions]}
+
+    def restore(self, snapshot: dict) -> StepResult:
+        """Replay the snapshot's episode from its seed; returns the result the learner last saw."""
+        self.episode = int(snapshot["episode"])
+        self.finished = None
+        result = self.reset()
+        for actions in snapshot["actions"]:
+            result = self.step({a: int(v) for a, v in actions.items()})
+        return result
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _worker_main(conn, env_kwargs: dict, seed: int, worker: int) -> None:
+    runner = EnvRunner(env_kwargs, seed, worker)
+    try:
+        while True:
+            command, payload = conn.recv()
+            if command == "close":
+                break
+            try:
+                conn.send(("ok", getattr(runner, command)(*payload)))
+            except Exception as exc:  # hand the error to the learner, which raises it
+                conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        runner.close()
+        conn.close()
+
+
+class WorkerError(RuntimeError):
+    """An env worker failed; the message carries the worker's exception."""
+
+
+class EnvPool:
+    """``n`` envs; ``n == 1`` steps in this process, more each in a spawned subprocess."""
+
+    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int):
+        self.n = n
+        self._local: EnvRunner | None = None
+        self._conns: list = []
+        self._procs: list = []
+        self._pending: list[bool] = [False] * n
+        if n == 1:
+            self._local = EnvRunner(env_kwargs, seed, 0)
+            return
+        ctx = mp.get_context("spawn")
+        for k in range(n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_worker_main, args=(child, env_kwargs, seed, k), daemon=True)
+            proc.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(proc)
+
+    def _call(self, k: int, command: str, *payload: Any) -> Any:
+        if self._local is not None:
+            return getattr(self._local, command)(*payload)
+        self._conns[k].send((command, payload))
+        return self._receive(k)
+
+    def _receive(self, k: int) -> Any:
+        status, value = self._conns[k].recv()
+        if status == "error":
+            raise WorkerError(f"env worker {k}: {value}")
+        return value
+
+    def reset_all(self) -> list[StepResult]:
+        return [self._call(k, "reset") for k in range(self.n)]
+
+    def send(self, k: int, actions: dict[str, int]) -> None:
+        """Start worker k's step; :meth:`receive` collects it."""
+        if self._local is not None:
+            self._local_result = self._local.step(actions)
+        else:
+            self._conns[k].send(("step", (actions,)))
+        self._pending[k] = True
+
+    def receive(self, k: int) -> StepResult:
+        if not self._pending[k]:
+            raise RuntimeError(f"worker {k} has no step in flight")
+        self._pending[k] = False
+        if self._local is not None:
+            return self._local_result
+        return self._receive(k)
+
+    def snapshots(self) -> list[dict]:
+        return [self._call(k, "snapshot") for k in range(self.n)]
+
+    def restore(self, snapshots: list[dict]) -> list[StepResult]:
+        if len(snapshots) != self.n:
+            raise ValueError(f"the checkpoint has {len(snapshots)} env workers; this run has {self.n}")
+        return [self._call(k, "restore", s) for k, s in enumerate(snapshots)]
+
+    def close(self) -> None:
+        if self._local is not None:
+            self._local.close()
+            self._local = None
+        for conn in self._conns:
+            try:
+                conn.send(("close", ()))
+            except (BrokenPipeError, OSError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> EnvPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,183 @@
+"""Fully convolutional Q-networks: one Q-value per pixel of the spatial action map.
+
+Both networks map a ``(B, C_in, 96, 96)`` observation to a ``(B, C_out, 96, 96)`` map, pixel-aligned with the
+action map, so a flat argmax is an action index in the env's (channel, row, col) order.
+
+* ``paper``: the ResNet-18 FCN of the paper (reference §8.1): stride-2 stem and max-pool, four stride-1 stages,
+  24 x 24 x 512 features, 1x1 convolutions with two bilinear x2 upsamplings. About 10 s per batch-32 update on two
+  CPU cores; meant for GPUs.
+* ``fast``: standard ResNet strides down to 12 x 12, then bilinear upsampling with skip connections back to full
+  resolution (a small U-Net), for CPUs.
+
+BatchNorm layers are :class:`TargetAwareBatchNorm2d`: they behave as usual, except that when they run with a
+target network's parameters (inside TorchRL's functional ``DQNLoss``) they normalise with the running statistics, so
+the target network is effectively in eval mode, as in the reference.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from tensordict import TensorDictBase
+from torch import nn
+
+_TARGET_FLAG = "_is_target_statistics"
+
+
+class TargetAwareBatchNorm2d(nn.BatchNorm2d):
+    """BatchNorm2d that uses running statistics whenever its buffers belong to a target network."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.training and getattr(self.running_mean, _TARGET_FLAG, False):
+            return F.batch_norm(x, self.running_mean, self.running_var, self.weight, self.bias, False, 0.0, self.eps)
+        return super().forward(x)
+
+
+def mark_target_statistics(target_params: TensorDictBase) -> int:
+    """Flag the BatchNorm running statistics in a loss module's target parameters; returns how many were flagged.
+
+    TorchRL swaps these very tensors into the network for the target pass and updates them in place
+    (``HardUpdate`` copies with ``.data.copy_``), so the flag survives updates. Call again after loading a state dict.
+    """
+    flagged = 0
+    for key, tensor in target_params.items(include_nested=True, leaves_only=True):
+        name = key[-1] if isinstance(key, tuple) else key
+        if name in ("running_mean", "running_var"):
+            setattr(tensor, _TARGET_FLAG, True)
+            flagged += 1
+    return flagged
+
+
+def _init_weights(module: nn.Module) -> None:
+    # Kaiming normal (fan_out, relu) for convolutions; BN weight 1, bias 0 (reference §8.1).
+    for m in module.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.BatchNorm2d):
+            nn.init.ones_(m.weight)
+            nn.init.zeros_(m.bias)
+
+
+class BasicBlock(nn.Module):
+    """The ResNet basic block: two 3x3 convolutions with a (1x1 conv + BN) shortcut when the shape changes."""
+
+    def __init__(self, in_channels: int, out_channels: int, stride: int = 1):
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride, 1, bias=False)
+        self.bn1 = TargetAwareBatchNorm2d(out_channels)
+        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, 1, 1, bias=False)
+        self.bn2 = TargetAwareBatchNorm2d(out_channels)
+        self.shortcut: nn.Module = nn.Identity()
+        if stride != 1 or in_channels != out_channels:
+            self.shortcut = nn.Sequential(
+                nn.Conv2d(in_channels, out_channels, 1, stride, bias=False), TargetAwareBatchNorm2d(out_channels)
+            )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = F.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return F.relu(out + self.shortcut(x))
+
+
+def _stage(in_channels: int, out_channels: int, stride: int) -> nn.Sequential:
+    return nn.Sequential(BasicBlock(in_channels, out_channels, stride), BasicBlock(out_channels, out_channels))
+
+
+def _conv_bn_relu(in_channels: int, out_channels: int, kernel: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(in_channels, out_channels, kernel, stride, padding=kernel // 2, bias=False),
+        TargetAwareBatchNorm2d(out_channels),
+        nn.ReLU(inplace=True),
+    )
+
+
+def _up(x: torch.Tensor, size: tuple[int, int] | None = None) -> torch.Tensor:
+    if size is None:
+        return F.interpolate(x, scale_factor=2, mode="bilinear", align_corners=True)
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=True)
+
+
+class PaperFCN(nn.Module):
+    """The paper's ResNet-18 FCN (reference §8.1): features at 1/4 resolution, two bilinear x2 upsamplings."""
+
+    def __init__(self, in_channels: int, out_channels: int):
+        super().__init__()
+        self.stem = nn.Sequential(
+            nn.Conv2d(in_channels, 64, 7, 2, 3, bias=False),
+            TargetAwareBatchNorm2d(64),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2, 1),
+        )
+        # All four stages at stride 1, as in the reference (its stride-2 variants are commented out).
+        self.layers = nn.Sequential(_stage(64, 64, 1), _stage(64, 128, 1), _stage(128, 256, 1), _stage(256, 512, 1))
+        self.head1 = nn.Sequential(
+            nn.Conv2d(512, 128, 1), TargetAwareBatchNorm2d(128), nn.ReLU(inplace=True)
+        )  # conv with bias, as in the reference
+        self.head2 = nn.Sequential(nn.Conv2d(128, 32, 1), TargetAwareBatchNorm2d(32), nn.ReLU(inplace=True))
+        self.out = nn.Conv2d(32, out_channels, 1)
+        _init_weights(self)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.layers(self.stem(x))
+        x = _up(self.head1(x))
+        x = _up(self.head2(x))
+        return self.out(x)
+
+
+class FastFCN(nn.Module):
+    """A small ResNet U-Net: strided down to 12 x 12, bilinear upsampling with skips back to 96 x 96.
+
+    Encoder: a 3x3 stride-2 stem (48 x 48 x w), then stride-2 basic blocks (24 x 24 x 2w, 12 x 12 x 4w). Decoder:
+    bilinear x2 upsampling concatenated with the encoder feature (and, at full resolution, with the input itself)
+    and mixed by 1x1 convolutions, as the paper's head does. Width 16 trains about 40x faster per batch-32 update
+    than ``paper`` on two CPU cores (``nox -s bench_learner``).
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 16):
+        super().__init__()
+        w = width
+        self.stem = _conv_bn_relu(in_channels, w, 3, stride=2)  # 48
+        self.down1 = BasicBlock(w, 2 * w, 2)  # 24
+        self.down2 = BasicBlock(2 * w, 4 * w, 2)  # 12
+        self.up1 = _conv_bn_relu(4 * w + 2 * w, 2 * w, 1)  # 24
+        self.up0 = _conv_bn_relu(2 * w + w, w, 1)  # 48
+        self.full = _conv_bn_relu(w + in_channels, w // 2, 1)  # 96: the input's pixel-exact detail joins here
+        self.out = nn.Conv2d(w // 2, out_channels, 1)
+        _init_weights(self)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f0 = self.stem(x)
+        f1 = self.down1(f0)
+        f2 = self.down2(f1)
+        y = self.up1(torch.cat([_up(f2, f1.shape[-2:]), f1], 1))
+        y = self.up0(torch.cat([_up(y, f0.shape[-2:]), f0], 1))
+        y = self.full(torch.cat([_up(y, x.shape[-2:]), x], 1))
+        return self.out(y)
+
+
+NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {"paper": PaperFCN, "fast": FastFCN}
+
+
+def build_network(name: str, in_channels: int, out_channels: int) -> nn.Module:
+    """A registered network (``paper`` or ``fast``) for ``in_channels`` inputs and ``out_channels`` output maps."""
+    if name not in NETWORKS:
+        raise ValueError(f"unknown network {name!r}; valid: {', '.join(NETWORKS)}")
+    if in_channels < 1 or out_channels < 1:
+        raise ValueError(f"channel counts must be positive, got in={in_channels}, out={out_channels}")
+    return NETWORKS[name](in_channels, out_channels)
+
+
+class FlatQValues(nn.Module):
+    """Wraps a fully convolutional network so it outputs flat ``C * H * W`` action values (TorchRL's QValueActor)."""
+
+    def __init__(self, network: nn.Module):
+        super().__init__()
+        self.network = network
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        q = self.network(observation.float())
+        return q.flatten(-3)

@@ -1,0 +1,96 @@
+"""Per-robot-type replay: TorchRL's ``TensorDictReplayBuffer`` over a compressed storage.
+
+States are kept as float16 and zstd-compressed by TorchRL's ``CompressedListStorage``: the egocentric maps are
+mostly flat regions, so a 5 x 96 x 96 state takes about 3 to 8 KB instead of 184 KB of float32 (the reference's
+FIFO of float32 arrays holds about 1.5 GB at C = 4). A transition keeps its next state as well (the reference shares
+one array between a transition's next state and the following one's state); compressed, that costs less than the
+bookkeeping it would take to share.
+
+Checkpoints use :func:`export_buffer` / :func:`import_buffer`: plain tensors and numbers, loadable with
+``torch.load(weights_only=True)`` (TorchRL's own ``dumps`` writes a pickle and one folder per item).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+import zstandard
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import CompressedListStorage, TensorDictReplayBuffer
+
+from marl_agents.transitions import MacroTransition
+
+STATE_DTYPE = torch.float16
+_EXPORT_CHUNK = 256
+
+
+def make_replay_buffer(capacity: int, batch_size: int) -> TensorDictReplayBuffer:
+    """A FIFO of ``capacity`` transitions sampled uniformly, ``batch_size`` at a time."""
+    return TensorDictReplayBuffer(storage=CompressedListStorage(capacity), batch_size=batch_size)
+
+
+def transitions_to_tensordict(transitions: Sequence[MacroTransition]) -> TensorDict:
+    """Stack macro-transitions in the layout TorchRL's ``DQNLoss`` reads (``("next", ...)`` for the outcome)."""
+
+    def states(arrays):
+        return torch.from_numpy(np.stack(arrays)).to(STATE_DTYPE)
+
+    n = len(transitions)
+    terminated = torch.tensor([[t.terminated] for t in transitions])
+    done = torch.tensor([[t.terminated or t.truncated] for t in transitions])
+    return TensorDict(
+        {
+            "observation": states([t.state for t in transitions]),
+            "action": torch.tensor([t.action for t in transitions], dtype=torch.int64),
+            "steps_to_next_obs": torch.tensor([[t.duration] for t in transitions], dtype=torch.float32),
+            "next": {
+                "observation": states([t.next_state for t in transitions]),
+                "reward": torch.tensor([[t.reward] for t in transitions], dtype=torch.float32),
+                "terminated": terminated,
+                "truncated": torch.tensor([[t.truncated] for t in transitions]),
+                "done": done,
+            },
+        },
+        batch_size=[n],
+    )
+
+
+def sample_batch(buffer: TensorDictReplayBuffer, device: torch.device) -> TensorDictBase:
+    """One batch as a contiguous tensordict on ``device``."""
+    return buffer.sample().contiguous().to(device)
+
+
+def export_buffer(buffer: TensorDictReplayBuffer) -> dict:
+    """The buffer's contents and write cursor as plain tensors (zstd-compressed chunks), for a safe checkpoint."""
+    compressor = zstandard.ZstdCompressor(level=3)
+    chunks, meta = [], {}
+    n = len(buffer)
+    for start in range(0, n, _EXPORT_CHUNK):
+        items = buffer.storage.get(list(range(start, min(n, start + _EXPORT_CHUNK))))
+        td = torch.stack(list(items)).flatten_keys(".")
+        chunk = {}
+        for key, value in td.items():
+            array = value.numpy()
+            meta[key] = (str(value.dtype).removeprefix("torch."), list(value.shape[1:]))
+            chunk[key] = torch.frombuffer(bytearray(compressor.compress(array.tobytes())), dtype=torch.uint8)
+        chunk["_rows"] = torch.tensor(td.batch_size[0])
+        chunks.append(chunk)
+    return {"chunks": chunks, "meta": meta, "writer": dict(buffer.writer.state_dict())}
+
+
+def import_buffer(buffer: TensorDictReplayBuffer, exported: dict) -> None:
+    """Refill an empty buffer from :func:`export_buffer`'s output, slots and write cursor included."""
+    if len(buffer):
+        raise ValueError("import_buffer needs an empty buffer")
+    decompressor = zstandard.ZstdDecompressor()
+    for chunk in exported["chunks"]:
+        rows = int(chunk["_rows"])
+        values = {}
+        for key, (dtype, shape) in exported["meta"].items():
+            torch_dtype = getattr(torch, dtype)
+            raw = decompressor.decompress(chunk[key].numpy().tobytes())
+            values[key] = torch.frombuffer(bytearray(raw), dtype=torch_dtype).reshape(rows, *shape)
+        buffer.extend(TensorDict(values, batch_size=[rows]).unflatten_keys("."))
+    buffer.writer.load_state_dict(exported["writer"])

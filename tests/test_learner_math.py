@@ -1,0 +1,147 @@
+"""The learner's math: double-DQN targets by hand, target/online separation, gradients, per-type isolation."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+import sim_env
+from marl_agents.config import train_config
+from marl_agents.learner import TypeLearner, batch_from_arrays
+from marl_agents.networks import build_network
+from marl_agents.policy import TeamPolicy
+from marl_agents.transitions import MacroTransition
+
+CPU = torch.device("cpu")
+
+
+def _learner(**overrides) -> TypeLearner:
+    cfg = train_config("rescue_1-small_empty-base", network="fast", batch_size=4, buffer_size=16, **overrides)
+    torch.manual_seed(0)
+    return TypeLearner("rescue", 3, 2, cfg, CPU)
+
+
+def _batch(rng, n=4, terminated=(False, True, False, False)):
+    return batch_from_arrays(rng.random((n, 3, 96, 96)), rng.integers(0, 2 * 9216, n), rng.normal(size=n),
+                             rng.random((n, 3, 96, 96)), list(terminated))  # fmt: skip
+
+
+def test_double_dqn_loss_matches_a_hand_computation():
+    learner = _learner()
+    rng = np.random.default_rng(1)
+    batch = _batch(rng)
+    # By hand, on copies: the online network in train mode for Q(s, a) and for the argmax on s'; the target network
+    # (the online network's initial weights) with its running statistics (eval mode).
+    online = copy.deepcopy(learner.q_network.network).train()
+    target = copy.deepcopy(learner.q_network.network).eval()
+    s, s2 = batch["observation"], batch["next", "observation"]
+    a = batch["action"]
+    with torch.no_grad():
+        q_sa = online(s).flatten(1).gather(1, a[:, None])[:, 0]
+        a_star = online(s2).flatten(1).argmax(1)
+        q_next = target(s2).flatten(1).gather(1, a_star[:, None])[:, 0]
+    r = batch["next", "reward"][:, 0]
+    not_done = (~batch["next", "terminated"][:, 0]).float()
+    expected_target = r + 0.2 * not_done * q_next  # rescue_1 gamma is 0.2
+    expected = torch.nn.functional.smooth_l1_loss(q_sa, expected_target)
+
+    learner.q_network.train()
+    loss = learner.loss(batch)["loss"]
+    assert float(loss.detach()) == pytest.approx(float(expected), rel=1e-5, abs=1e-6)
+    # The priority TorchRL writes is the squared TD error of the same target.
+    assert torch.allclose(batch["td_error"][:, 0], (q_sa - expected_target) ** 2, rtol=1e-4, atol=1e-6)
+
+
+def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
+    learner = _learner(target_update_every=3)
+    rng = np.random.default_rng(2)
+    before_target = learner.loss.target_value_network_params.clone()
+    before_online = copy.deepcopy(learner.q_network.network.state_dict())
+    learner._dqn_step(_batch(rng))
+    after_target = learner.loss.target_value_network_params
+    assert all(torch.equal(before_target[k], after_target[k]) for k in before_target.keys(True, True))
+    moved = [k for k, v in learner.q_network.network.state_dict().items() if not torch.equal(v, before_online[k])]
+    assert len(moved) == len(before_online)  # every weight, bias and BN statistic moved
+    online_flat = learner.loss.value_network_params
+    for step in range(1, 4):
+        learner.step_target()
+        same = all(torch.equal(online_flat[k], after_target[k]) for k in online_flat.keys(True, True))
+        assert same == (step == 3), f"target update at call {step}"
+
+
+def test_gradients_reach_every_layer_of_both_networks():
+    rng = np.random.default_rng(3)
+    for name in ("fast", "paper"):
+        net = build_network(name, 3, 2)
+        x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
+        out = net(x)
+        assert out.shape == (2, 2, 96, 96)
+        out.square().mean().backward()
+        missing = [n for n, p in net.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+        assert not missing, f"{name}: no gradient in {missing}"
+
+
+def test_paper_network_features_are_24x24x512():
+    net = build_network("paper", 5, 2)
+    features = net.layers(net.stem(torch.zeros(1, 5, 96, 96)))
+    assert features.shape == (1, 512, 24, 24)
+    assert 11_000_000 < sum(p.numel() for p in net.parameters()) < 11_500_000
+
+
+def test_acting_uses_eval_mode_and_restores_train_mode():
+    learner = _learner()
+    learner.q_network.train()
+    state = np.random.default_rng(4).random((3, 96, 96)).astype(np.float32)
+    stats = [m.running_mean.clone() for m in learner.q_network.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    a1 = learner.greedy_action(state)
+    a2 = learner.greedy_action(state)
+    assert a1 == a2  # eval mode: no batch statistics, no running-stat updates
+    after = [m.running_mean for m in learner.q_network.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    assert all(torch.equal(b, a) for b, a in zip(stats, after, strict=True))
+    assert learner.q_network.training
+
+
+def test_two_plus_two_team_keeps_types_apart():
+    env = sim_env.parallel_env("lifting_2_pushing_2-large_empty-ours")
+    cfg = train_config("lifting_2_pushing_2-large_empty-ours", network="fast", batch_size=2, buffer_size=8)
+    policy = TeamPolicy(env, cfg, CPU)
+    assert set(policy.learners) == {"lifting", "pushing"}
+    lifting, pushing = policy.learners["lifting"], policy.learners["pushing"]
+    assert lifting.action_channels == 2 and pushing.action_channels == 1
+    assert lifting.in_channels == pushing.in_channels == len(env.channel_names())
+    assert policy.learner("lifting_1") is lifting and policy.learner("pushing_0") is pushing
+    lifting_ids = {id(p) for p in lifting.loss.parameters()}
+    assert not lifting_ids & {id(p) for p in pushing.loss.parameters()}
+    rng = np.random.default_rng(5)
+    c = lifting.in_channels
+    transitions = [MacroTransition("lifting_0", rng.random((c, 96, 96)).astype(np.float32), 7, 1.0,
+                                   rng.random((c, 96, 96)).astype(np.float32), False, False, 30)
+                   for _ in range(3)]  # fmt: skip
+    lifting.store(transitions)
+    assert len(lifting.buffer) == 3 and len(pushing.buffer) == 0
+    pushing_before = copy.deepcopy(pushing.q_network.network.state_dict())
+    lifting.update()
+    assert all(torch.equal(v, pushing_before[k]) for k, v in pushing.q_network.network.state_dict().items())
+    env.close()
+
+
+def test_smdp_discount_raises_gamma_to_the_duration():
+    learner = _learner(discount="smdp", smdp_ticks_per_step=30.0)
+    rng = np.random.default_rng(6)
+    batch = _batch(rng, terminated=(False,) * 4)
+    batch["steps_to_next_obs"] = torch.tensor([[30.0], [60.0], [90.0], [0.0]]) / 30.0
+    target = copy.deepcopy(learner.q_network.network).eval()
+    online = copy.deepcopy(learner.q_network.network).train()
+    with torch.no_grad():
+        s2 = batch["next", "observation"]
+        a_star = online(s2).flatten(1).argmax(1)
+        q_next = target(s2).flatten(1).gather(1, a_star[:, None])[:, 0]
+        q_sa = online(batch["observation"]).flatten(1).gather(1, batch["action"][:, None])[:, 0]
+    r = batch["next", "reward"][:, 0]
+    gammas = torch.tensor([0.2, 0.04, 0.008, 1.0])
+    expected = torch.nn.functional.smooth_l1_loss(q_sa, r + gammas * q_next)
+    learner.q_network.train()
+    assert float(learner.loss(batch)["loss"].detach()) == pytest.approx(float(expected), rel=1e-5, abs=1e-6)

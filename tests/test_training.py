@@ -1,0 +1,171 @@
+"""Training runs end to end: exact resume, safe and checked checkpoints, warm-up, the commands in a subprocess."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
+from marl_agents.config import train_config
+from marl_agents.train import Trainer
+
+EXPERIMENT = "rescue_1-small_empty-base"
+
+
+def _config(**overrides):
+    values = dict(network="fast", total_decisions=24, warmup_decisions=6, batch_size=4, buffer_size=32,
+                  checkpoint_every=12, target_update_every=5)  # fmt: skip
+    values.update(overrides)
+    return train_config(EXPERIMENT, **values)
+
+
+def _record(trainer: Trainer, log: list) -> None:
+    """Log every action sent and every loss computed, tagged with the step."""
+    send = trainer.pool.send
+
+    def recording_send(k, actions):
+        log.append(("action", trainer.step, k, dict(actions)))
+        send(k, actions)
+
+    trainer.pool.send = recording_send
+    for kind, learner in trainer.policy.learners.items():
+        update = learner.update
+
+        def recording_update(update=update, kind=kind):
+            stats = update()
+            log.append(("loss", trainer.step, kind, round(stats["loss"], 7)))
+            return stats
+
+        learner.update = recording_update
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_resume_gives_the_same_next_actions_and_losses(tmp_path, workers):
+    config = _config(num_workers=workers)
+    run, copy = tmp_path / "run", tmp_path / "resumed"
+    trainer = Trainer(config, run, progress=False, tensorboard=False)
+    save = trainer.save_checkpoint
+
+    def save_and_keep_the_first(save=save):
+        path = save()
+        if trainer.step == 12:
+            shutil.copytree(run, copy)
+        return path
+
+    trainer.save_checkpoint = save_and_keep_the_first
+    log: list = []
+    _record(trainer, log)
+    trainer.train()
+    trainer.close()
+    assert any(kind == "loss" for kind, *_ in log), "the run made no update"
+
+    resumed = Trainer.resume(copy, progress=False, tensorboard=False)
+    assert resumed.step == 12
+    log2: list = []
+    _record(resumed, log2)
+    resumed.train()
+    resumed.close()
+    after = [entry for entry in log if entry[1] >= 12]
+    assert log2 == after
+    assert (copy / "policies" / "policy_00000030.pt").is_file()
+
+
+def test_no_update_during_warmup(tmp_path):
+    trainer = Trainer(_config(total_decisions=4, warmup_decisions=10, checkpoint_every=100), tmp_path,
+                      progress=False, tensorboard=False)  # fmt: skip
+    log: list = []
+    _record(trainer, log)
+    trainer.train()
+    trainer.close()
+    assert len(trainer.policy.learners["rescue"].buffer) > 4  # transitions were stored from the first steps...
+    assert [step for kind, step, *_ in log if kind == "loss"] == [10, 11, 12, 13]  # ...updates only after warm-up
+
+
+class _Exploit:
+    def __reduce__(self):
+        return (os.system, ("echo pwned",))
+
+
+def test_unsafe_corrupt_and_foreign_checkpoints_are_refused(tmp_path):
+    unsafe = tmp_path / "unsafe.pt"
+    torch.save({"format": "marl_agents.checkpoint/1", "kind": "policy", "payload": _Exploit()}, unsafe)
+    with pytest.raises(CheckpointError, match="weights_only"):
+        load_checked(unsafe, kind="policy")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"\x00not a checkpoint" * 50)
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checked(corrupt, kind="policy")
+    other = tmp_path / "other.pt"
+    save_atomic({"kind": "policy", "experiment": "lifting_4-small_empty-ours"}, other)
+    with pytest.raises(CheckpointError, match="belongs to experiment 'lifting_4-small_empty-ours'"):
+        load_checked(other, kind="policy", experiment=EXPERIMENT)
+    with pytest.raises(CheckpointError, match="is a 'policy' checkpoint, not a 'train' one"):
+        load_checked(other, kind="train")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "plain.pt")
+    with pytest.raises(CheckpointError, match="not a marl_agents checkpoint"):
+        load_checked(tmp_path / "plain.pt", kind="policy")
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_checked(tmp_path / "missing.pt", kind="policy")
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
+
+
+def test_resume_refuses_a_changed_config(tmp_path):
+    trainer = Trainer(_config(total_decisions=4, warmup_decisions=2, checkpoint_every=100), tmp_path,
+                      progress=False, tensorboard=False)  # fmt: skip
+    trainer.train()
+    trainer.close()
+    text = (tmp_path / "config.yaml").read_text().replace("batch_size: 4", "batch_size: 8")
+    (tmp_path / "config.yaml").write_text(text)
+    with pytest.raises(CheckpointError, match="differs from its checkpoint in batch_size"):
+        Trainer.resume(tmp_path, progress=False)
+
+
+def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, RL_WARNINGS="0", MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=600, check=False)  # fmt: skip
+
+
+def test_marl_train_then_marl_eval_and_enjoy_in_a_subprocess(tmp_path):
+    run = tmp_path / "run"
+    train = _run("marl_agents.train", EXPERIMENT, "network=fast", "total_decisions=16", "warmup_decisions=4",
+                 "batch_size=4", "buffer_size=16", "checkpoint_every=8", "env.max_cycles=12", "--run-dir", str(run),
+                 "--no-progress", cwd=tmp_path)  # fmt: skip
+    assert train.returncode == 0, train.stderr
+    assert "trained rescue_1-small_empty-base for 20 decisions" in train.stdout
+    assert (run / "checkpoint.pt").is_file() and (run / "config.yaml").is_file()
+    assert len((run / "episodes.csv").read_text().splitlines()) >= 2  # header + at least one 12-step episode
+    evaluation = _run("marl_agents.evaluate", str(run), "--episodes", "2", "--no-progress", cwd=tmp_path)
+    assert evaluation.returncode == 0, evaluation.stderr
+    assert "objects over 2 episodes" in evaluation.stdout
+    assert (run / "eval" / "policy.json").is_file() and (run / "eval" / "policy.png").is_file()
+    enjoy = _run("marl_agents.enjoy", str(run), "--max-steps", "3", cwd=tmp_path)
+    assert enjoy.returncode == 0, enjoy.stderr
+    assert (run / "eval" / "episode.gif").stat().st_size > 1000
+    bad = _run("marl_agents.train", EXPERIMENT, "learning_rate=1", cwd=tmp_path)
+    assert bad.returncode == 2 and "unknown config key 'learning_rate'" in bad.stderr
+
+
+def test_replay_buffer_export_round_trip_keeps_slots_and_cursor():
+    from marl_agents.replay import export_buffer, import_buffer, make_replay_buffer, transitions_to_tensordict
+    from marl_agents.transitions import MacroTransition
+
+    rng = np.random.default_rng(0)
+    buffer = make_replay_buffer(8, 2)
+    for i in range(11):
+        t = MacroTransition("a", rng.random((2, 96, 96)).astype(np.float32), i, float(i),
+                            rng.random((2, 96, 96)).astype(np.float32), i % 3 == 0, False, 10 + i)  # fmt: skip
+        buffer.extend(transitions_to_tensordict([t]))
+    restored = make_replay_buffer(8, 2)
+    import_buffer(restored, export_buffer(buffer))
+    assert restored.writer.state_dict() == buffer.writer.state_dict() == {"_cursor": 3, "_write_count": 11}
+    a, b = torch.stack(buffer.storage.get(list(range(8)))), torch.stack(restored.storage.get(list(range(8))))
+    assert all(torch.equal(a[k], b[k]) for k in a.keys(True, True))
+    assert a["observation"].dtype == torch.float16
