@@ -10,6 +10,7 @@ and a resume replays it on a fresh env (the simulator is deterministic), so trai
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 from dataclasses import dataclass, field
 from typing import Any
@@ -183,10 +184,8 @@ class EnvPool:
             self._local.close()
             self._local = None
         for conn in self._conns:
-            try:
+            with contextlib.suppress(BrokenPipeError, OSError):
                 conn.send(("close", ()))
-            except (BrokenPipeError, OSError):
-                pass
         for proc in self._procs:
             proc.join(timeout=10)
             if proc.is_alive():

@@ -67,10 +67,7 @@ class MacroTransitionStitcher:
             pending.reward += float(rewards.get(agent, 0.0))
         terminated = any(terminations.values())
         truncated = any(truncations.values()) and not terminated
-        if terminated or truncated:
-            closing = list(self._open)
-        else:
-            closing = [a for a in self._open if infos[a]["ready"]]
+        closing = list(self._open) if terminated or truncated else [a for a in self._open if infos[a]["ready"]]
         out = []
         for agent in closing:
             pending = self._open.pop(agent)

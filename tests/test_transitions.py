@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -79,7 +81,7 @@ def test_epsilon_schedule_warms_up_then_decays_linearly():
     assert epsilon(4000 + 16000, cfg) == pytest.approx(0.01)
     assert epsilon(150_000, cfg) == pytest.approx(0.01)
     values = [epsilon(t, cfg) for t in range(0, 30_000, 500)]
-    assert all(a >= b for a, b in zip(values, values[1:], strict=False))
+    assert all(a >= b for a, b in itertools.pairwise(values))
     assert acts_on_ground_truth_intention(4000 + 144_000, cfg)
     assert not acts_on_ground_truth_intention(4000 + 144_001, cfg)
 
