@@ -4,10 +4,12 @@
     nox -s tests -- -k planning           # arguments after -- go to pytest
     nox -s slow
     nox -s bench_env -- --seconds 3       # arguments after -- go to python -m benchmarks.bench_env
+    nox -s bench_learner                  # learner updates/s, replay memory, training decisions/s
 
 Environments are reused when they exist (``reuse_existing_virtualenvs`` below); ``nox -r`` (``--reuse-existing``)
-asks for it explicitly and ``nox --no-reuse-existing-virtualenvs`` rebuilds them. Torch is needed by none of
-these sessions: sim_env never imports it.
+asks for it explicitly and ``nox --no-reuse-existing-virtualenvs`` rebuilds them. Sessions that need torch install
+``TORCH`` first: the CPU build this project's machines keep on disk (a plain resolve would fetch a multi-GB CUDA
+build); the package's own range admits it, so nothing more is downloaded.
 """
 
 from __future__ import annotations
@@ -19,20 +21,26 @@ nox.options.reuse_existing_virtualenvs = True
 nox.options.sessions = ["lint", "tests"]
 
 PYTHON = "3.11"
+TORCH = "torch==2.13.0"
+
+
+def _install_with_torch(session: nox.Session, target: str) -> None:
+    session.install(TORCH)
+    session.install("-e", target)
 
 
 @nox.session(python=PYTHON)
 def tests(session: nox.Session) -> None:
     """The fast test suite (slow tests are deselected by the pytest config)."""
-    session.install("-e", ".[test]")
+    _install_with_torch(session, ".[test]")
     session.run("pytest", *session.posargs)
 
 
 @nox.session(python=PYTHON)
 def slow(session: nox.Session) -> None:
-    """Only the tests marked slow."""
-    session.install("-e", ".[test]")
-    session.run("pytest", "-m", "slow", *session.posargs, success_codes=[0, 5])  # 5: no test is marked slow yet
+    """Only the tests marked slow (the learning test: about 30 minutes on two CPU cores)."""
+    _install_with_torch(session, ".[test]")
+    session.run("pytest", "-m", "slow", *session.posargs)
 
 
 @nox.session(python=PYTHON)
@@ -48,3 +56,10 @@ def bench_env(session: nox.Session) -> None:
     """Simulator throughput against the reference (benchmarks/results/bench_env.json)."""
     session.install("-e", ".")
     session.run("python", "-m", "benchmarks.bench_env", *(session.posargs or ["--seconds", "20"]))
+
+
+@nox.session(python=PYTHON)
+def bench_learner(session: nox.Session) -> None:
+    """Learner throughput and replay memory (benchmarks/results/bench_learner.json)."""
+    _install_with_torch(session, ".[agents]")
+    session.run("python", "-m", "benchmarks.bench_learner", *session.posargs)

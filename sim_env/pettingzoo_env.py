@@ -31,7 +31,8 @@ zero-tick steps.
 
 ## Episode End
 Terminated when every object is removed. Truncated after 100 decisions per robot in a row without any object
-removed (the inactivity cutoff), or after ``max_cycles`` steps if given.
+removed (the inactivity cutoff), or after ``max_cycles`` steps if given. The last step's observations are every
+agent's view of the final state.
 
 ## Arguments
 ``team``, ``layout``, ``task``, ``intention``, ``intention_channels``, ``history``, ``predicted_intention``,
@@ -163,6 +164,10 @@ class SpatialIntentionParallelEnv(ParallelEnv):
             r.stats["reward"] += rewards[r.name]
         if not done:
             self._refresh_ready_observation()
+        else:
+            # Every agent's final observation is of the end state (a learner may bootstrap a truncated episode).
+            for r in self.sim.robots:
+                self._observations[r.name], self._targets[r.name] = self.observer.observe(r)
         observations = self._copy_observations()
         infos = self._infos(terms)
         terminations = dict.fromkeys(self.agents, bool(outcome.terminated))

@@ -169,3 +169,49 @@ def test_replay_buffer_export_round_trip_keeps_slots_and_cursor():
     a, b = torch.stack(buffer.storage.get(list(range(8)))), torch.stack(restored.storage.get(list(range(8))))
     assert all(torch.equal(a[k], b[k]) for k in a.keys(True, True))
     assert a["observation"].dtype == torch.float16
+
+
+def test_predicted_intention_trains_a_predictor_and_acts_on_it_late(tmp_path):
+    config = train_config(
+        "lifting_4-small_empty-predicted",
+        network="fast",
+        total_decisions=12,
+        warmup_decisions=4,
+        batch_size=2,
+        buffer_size=16,
+        checkpoint_every=100,
+        train_every=2,
+        final_epsilon=0.0,
+        exploration_fraction=0.01,
+    )  # fmt: skip  (greedy right after the warm-up)
+    trainer = Trainer(config, tmp_path, progress=False, tensorboard=False)
+    learner = trainer.policy.learners["lifting"]
+    assert learner.intention_network is not None
+    assert learner.in_channels == len(trainer.channel_names) + 1  # the ground-truth map is stored as the last channel
+    calls = []
+    predict = learner.predict_intention
+    learner.predict_intention = lambda obs: calls.append(trainer.step) or predict(obs)
+    intention_steps = []
+    intention_step = learner._intention_step
+    learner._intention_step = lambda batch: intention_steps.append(trainer.step) or intention_step(batch)
+    before = {k: v.clone() for k, v in learner.intention_network.state_dict().items()}
+    trainer.train()
+    trainer.close()
+    assert intention_steps == [5, 7, 9, 11, 13, 15]  # one predictor update with every DQN update
+    assert any(not torch.equal(v, before[k]) for k, v in learner.intention_network.state_dict().items())
+    # Greedy decisions act on the prediction only after 9/10 of the budget: (step - 4) / 12 > 0.9.
+    assert calls == [15]
+
+
+def test_heterogeneous_team_trains_two_learners(tmp_path):
+    config = train_config("lifting_2_pushing_2-large_empty-ours", network="fast", total_decisions=8,
+                          warmup_decisions=4, batch_size=2, buffer_size=16, checkpoint_every=100)  # fmt: skip
+    trainer = Trainer(config, tmp_path, progress=False, tensorboard=False)
+    log: list = []
+    _record(trainer, log)
+    trainer.train()
+    trainer.close()
+    updated = {kind for entry, _, kind, *_ in log if entry == "loss"}
+    assert updated == {"lifting", "pushing"}
+    sent = {agent for entry, _, _, actions in log if entry == "action" for agent in actions}
+    assert {a.rsplit("_", 1)[0] for a in sent} == {"lifting", "pushing"}

@@ -1,0 +1,36 @@
+"""Learning, not just running: the fast network learns single-robot rescue on a CPU (slow: ``nox -s slow``).
+
+The paper's full rescue_1 schedule (3750 decisions after a 94-decision warm-up, one update per decision, gamma 0.2)
+with the ``fast`` network takes about 25 minutes on two CPU cores. The learnt policy must rescue at least twice as
+many objects as the uniform random policy within the same simulated-tick budget, over 20 seeded test episodes.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from marl_agents.config import train_config
+from marl_agents.evaluate import load_policy, objects_at, run_episodes
+from marl_agents.train import Trainer
+
+
+@pytest.mark.slow
+def test_fast_network_learns_single_robot_rescue(tmp_path):
+    config = train_config("rescue_1-small_empty-base", network="fast", seed=0)
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    try:
+        trainer.train()
+    finally:
+        trainer.close()
+    _, policy, _ = load_policy(tmp_path / "run")
+    trained = run_episodes(config, policy, 20, seed=0, progress=False)
+    random = run_episodes(config, None, 20, seed=0, progress=False)
+    # The same tick budget for both: the shorter of the two mean episode lengths.
+    budget = int(min(np.mean([e["ticks"][-1] for e in trained]), np.mean([e["ticks"][-1] for e in random])))
+    learnt, chance = objects_at(trained, budget).mean(), objects_at(random, budget).mean()
+    print(json.dumps({"tick_budget": budget, "trained": learnt, "random": chance}))
+    assert learnt >= 1.0
+    assert learnt >= 2.0 * chance, f"trained {learnt:.2f} vs random {chance:.2f} objects by tick {budget}"
