@@ -35,7 +35,8 @@ def test_bad_recipe_keys_are_refused(tmp_path):
 
 
 def test_recipe_trains_evaluates_and_skips_finished_runs(tmp_path):
-    cmd = [sys.executable, str(ROOT / "recipes" / "dqn" / "dqn.py"), "--config", str(ROOT / "recipes/dqn/config/single_robot.yaml"),
+    recipe = ROOT / "recipes" / "dqn"
+    cmd = [sys.executable, str(recipe / "dqn.py"), "--config", str(recipe / "config" / "single_robot.yaml"),
            "--experiments", "rescue_1-small_empty-base", "--runs-root", str(tmp_path), "network=fast", "num_workers=1",
            "total_decisions=6", "warmup_decisions=2", "batch_size=2", "buffer_size=8", "env.max_cycles=6"]  # fmt: skip
     env = dict(os.environ, RL_WARNINGS="0", MPLBACKEND="Agg")
