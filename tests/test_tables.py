@@ -1,0 +1,60 @@
+"""The paper-table builder on fixture results: the cutoff rule and mean +- std checked by hand."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from benchmarks import tables
+
+
+def _run(experiment: str, seed: int, ticks: list[int], objects: list[int]) -> dict:
+    episode = {"seed": 0, "ticks": ticks, "objects": objects, "robot_collisions": [0] * len(ticks)}
+    return {"experiment": experiment, "seed": seed, "evaluation": {"episodes": [episode]}}
+
+
+@pytest.fixture
+def results(tmp_path):
+    runs = [
+        _run("rescue_4-small_empty-ours", 0, [0, 1000, 2000], [0, 5, 10]),
+        _run("rescue_4-small_empty-ours", 1, [0, 1000, 3000], [0, 4, 10]),
+        _run("rescue_4-small_empty-base", 0, [0, 5000], [0, 8]),
+        _run("rescue_4-small_empty-base", 1, [0, 3000], [0, 6]),
+    ]
+    for run in runs:
+        folder = tmp_path / run["experiment"]
+        folder.mkdir(exist_ok=True)
+        (folder / f"seed_{run['seed']}.json").write_text(json.dumps(run))
+    return tmp_path
+
+
+def test_cutoff_is_when_the_fastest_method_has_finished(results):
+    loaded = tables.load_results(results)
+    assert sorted(loaded) == ["rescue_4-small_empty-base", "rescue_4-small_empty-ours"]
+    # ours: run A is at 10 from tick 2000, run B (floored) reaches 10 only at tick 3000, so the mean first exceeds
+    # 10 - 0.5 at tick 3000; base finishes at tick 5000. The cutoff is the minimum: 3000 ticks.
+    assert tables.finish_index(tables.experiment_curve(loaded["rescue_4-small_empty-ours"])) == 30
+    assert tables.finish_index(tables.experiment_curve(loaded["rescue_4-small_empty-base"])) == 50
+    assert tables.cutoffs(loaded) == {("rescue_4", "small_empty"): 30}
+
+
+def test_cells_are_mean_and_population_std_over_runs(results):
+    table = tables.build_table("II", tables.load_results(results), fixed_cutoff=2000)
+    small, large = table["rows"]
+    assert (small["layout"], small["cutoff_ticks"], large["cutoff_ticks"]) == ("small_empty", 3000, None)
+    ours, base = small["cells"]["ours"], small["cells"]["base"]
+    assert (ours["ours"].mean, ours["ours"].std, ours["ours"].runs) == (10.0, 0.0, 2)
+    assert (base["ours"].mean, base["ours"].std) == (5.0, 1.0)  # floor(8 * 30 / 50) = 4 and 6
+    assert (ours["fixed"].mean, ours["fixed"].std) == (8.5, 1.5)  # 10 and floor(4 + 6 * 1000 / 2000) = 7
+    assert (base["fixed"].mean, base["fixed"].std) == (3.5, 0.5)
+    assert ours["paper"] == (9.56, 0.28) and base["paper"] == (9.08, 0.45)
+    assert large["cells"]["ours"]["ours"] is None
+    text = tables.to_markdown(table)
+    assert "10.00 +- 0.00 (2) \\| 9.56 +- 0.28" in text and "| rescue_4 | large_empty | - |" in text
+
+
+def test_command_writes_tables_and_curves(results, capsys):
+    assert tables.main(["--results", str(results), "--tables", "II"]) == 0
+    assert "Table II" in (results / "tables.md").read_text()
+    assert (results / "curves_rescue_4_small_empty.png").stat().st_size > 1000
