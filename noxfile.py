@@ -63,3 +63,17 @@ def bench_learner(session: nox.Session) -> None:
     """Learner throughput and replay memory (benchmarks/results/bench_learner.json)."""
     _install_with_torch(session, ".[agents]")
     session.run("python", "-m", "benchmarks.bench_learner", *session.posargs)
+
+
+@nox.session(python=PYTHON)
+def paper(session: nox.Session) -> None:
+    """Train and evaluate paper experiments (not run by default): nox -s paper -- --preset rescue --seeds 3."""
+    _install_with_torch(session, ".[agents]")
+    session.run("python", "-m", "benchmarks.paper", *session.posargs)
+
+
+@nox.session(python=PYTHON)
+def tables(session: nox.Session) -> None:
+    """The paper's tables and curves from benchmarks/results/paper (nox -s tables -- --fixed-cutoff 20000)."""
+    _install_with_torch(session, ".[agents]")
+    session.run("python", "-m", "benchmarks.tables", *session.posargs)

@@ -283,6 +283,25 @@ def _tuples(value: Any) -> Any:
     return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
 
 
+def train_or_resume(config: TrainConfig, run_dir: Path, progress: bool = True) -> tuple[Path, str]:
+    """Train ``config`` in ``run_dir``: skip a finished run, resume an interrupted one, else start it.
+
+    Returns the final policy snapshot and what was done (``"skipped"``, ``"resumed"`` or ``"trained"``).
+    """
+    run_dir = Path(run_dir)
+    final = policy_path(run_dir, config.total_steps)
+    if final.is_file():
+        return final, "skipped"
+    if (run_dir / "checkpoint.pt").is_file():
+        trainer, action = Trainer.resume(run_dir, progress=progress), "resumed"
+    else:
+        trainer, action = Trainer(config, run_dir, progress=progress), "trained"
+    try:
+        return trainer.train(), action
+    finally:
+        trainer.close()
+
+
 def default_run_dir(experiment: str) -> Path:
     return Path("runs") / f"{experiment}-{time.strftime('%Y%m%d-%H%M%S')}"
 

@@ -45,4 +45,4 @@ def test_recipe_trains_evaluates_and_skips_finished_runs(tmp_path):
     run = tmp_path / "rescue_1-small_empty-base" / "seed_0"
     assert (run / "policies" / "policy_00000008.pt").is_file() and (run / "eval" / "policy.json").is_file()
     again = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
-    assert again.returncode == 0 and "is trained" in again.stdout
+    assert again.returncode == 0 and "[skipped]" in again.stdout and "exists" in again.stdout

@@ -58,3 +58,22 @@ def test_command_writes_tables_and_curves(results, capsys):
     assert tables.main(["--results", str(results), "--tables", "II"]) == 0
     assert "Table II" in (results / "tables.md").read_text()
     assert (results / "curves_rescue_4_small_empty.png").stat().st_size > 1000
+
+
+def test_paper_suite_presets_and_one_resumable_run(tmp_path):
+    from benchmarks import paper
+
+    assert len(paper.preset_experiments("foraging")) == 28
+    assert paper.preset_experiments("rescue") == ["rescue_4-small_empty-ours", "rescue_4-small_empty-base",
+                                                  "rescue_4-large_empty-ours", "rescue_4-large_empty-base"]  # fmt: skip
+    assert len(paper.preset_experiments("comparisons")) == 60
+    args = ["--experiments", "rescue_1-small_empty-base", "--seeds", "1", "--episodes", "1", "--runs-root",
+            str(tmp_path / "runs"), "--results", str(tmp_path / "results"), "network=fast", "total_decisions=4",
+            "warmup_decisions=2", "batch_size=2", "buffer_size=8", "env.max_cycles=5"]  # fmt: skip
+    assert paper.main(args) == 0
+    result = json.loads((tmp_path / "results" / "rescue_1-small_empty-base" / "seed_0.json").read_text())
+    assert result["train"]["action"] == "trained" and result["config"]["network"] == "fast"
+    assert result["device"].startswith(("cpu", "cuda")) and "commit" in result
+    assert len(result["evaluation"]["episodes"]) == 1
+    assert paper.main(args) == 0  # finished: kept as it is
+    assert tables.load_results(tmp_path / "results")["rescue_1-small_empty-base"][0]["seed"] == 0

@@ -20,7 +20,7 @@ import yaml
 
 from marl_agents.config import ConfigError, parse_overrides, train_config
 from marl_agents.evaluate import evaluate_run
-from marl_agents.train import Trainer
+from marl_agents.train import train_or_resume
 
 RECIPE_KEYS = {"family", "runs_root", "seeds", "train", "evaluate", "experiments"}
 
@@ -43,23 +43,8 @@ def load_recipe(path: Path) -> dict[str, Any]:
 def run_one(experiment: str, seed: int, run_dir: Path, train: dict[str, Any], episodes: int) -> dict[str, Any]:
     """Train (resume, or skip if finished), then evaluate one run."""
     config = train_config(experiment, **{**train, "seed": seed})
-    final_policy = run_dir / "policies" / f"policy_{config.total_steps:08d}.pt"
-    if final_policy.is_file():
-        print(f"[skip] {run_dir} is trained")
-    elif (run_dir / "checkpoint.pt").is_file():
-        print(f"[resume] {run_dir}")
-        trainer = Trainer.resume(run_dir)
-        try:
-            trainer.train()
-        finally:
-            trainer.close()
-    else:
-        print(f"[train] {run_dir}")
-        trainer = Trainer(config, run_dir)
-        try:
-            trainer.train()
-        finally:
-            trainer.close()
+    _, action = train_or_resume(config, run_dir)
+    print(f"[{action}] {run_dir}")
     evaluation = run_dir / "eval" / "policy.json"
     if evaluation.is_file():
         print(f"[skip] {evaluation} exists")
