@@ -80,7 +80,7 @@ def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_r
             "action": action,
             "wall_seconds_this_invocation": train_seconds,
             "decisions": config.total_steps,
-        },  # fmt: skip
+        },
         "versions": {"sim_env": sim_env.__version__, "torch": torch.__version__, "python": platform.python_version()},
         "evaluation": {"summary": evaluation["summary"], "episodes": evaluation["episodes"]},
     }
