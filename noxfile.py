@@ -77,3 +77,11 @@ def tables(session: nox.Session) -> None:
     """The paper's tables and curves from benchmarks/results/paper (nox -s tables -- --fixed-cutoff 20000)."""
     _install_with_torch(session, ".[agents]")
     session.run("python", "-m", "benchmarks.tables", *session.posargs)
+
+
+@nox.session(python=PYTHON)
+def docs(session: nox.Session) -> None:
+    """The documentation site, warnings as errors, with the package's own pictures (written to site/)."""
+    session.install("-e", ".[docs]")
+    session.run("python", "docs/gen_images.py")
+    session.run("mkdocs", "build", "--strict", env={"NO_MKDOCS_2_WARNING": "1"})
