@@ -16,7 +16,7 @@ import sim_env
 from marl_agents.config import parse_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = sorted((ROOT / "docs").rglob("*.md")) + [ROOT / "README.md"]
+PAGES = [*sorted((ROOT / "docs").rglob("*.md")), ROOT / "README.md"]
 ENTRY_POINTS = {"marl-train": "marl_agents.train", "marl-eval": "marl_agents.evaluate",
                 "marl-enjoy": "marl_agents.enjoy", "marl-demo": "marl_agents.demo"}  # fmt: skip
 SKIPPED = ("pip", "pytest", "ruff", "cd", "git")
