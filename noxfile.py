@@ -85,3 +85,10 @@ def docs(session: nox.Session) -> None:
     session.install("-e", ".[docs]")
     session.run("python", "docs/gen_images.py")
     session.run("mkdocs", "build", "--strict", env={"NO_MKDOCS_2_WARNING": "1"})
+
+
+@nox.session(python=PYTHON)
+def bench(session: nox.Session) -> None:
+    """Every throughput benchmark, one summary (benchmarks/results/summary.json and summary.md)."""
+    _install_with_torch(session, ".[agents]")
+    session.run("python", "-m", "benchmarks.summary", *session.posargs)

@@ -1,0 +1,89 @@
+"""All throughput benchmarks in one place: run the env and learner benchmarks, write one summary.
+
+    python -m benchmarks.summary [--seconds 15] [--skip-run]      # nox -s bench
+
+Runs ``benchmarks.bench_env`` (default camera and rendered camera, the five paper configurations) and
+``benchmarks.bench_learner``, then writes ``benchmarks/results/summary.json`` and ``summary.md``: every figure next
+to its reference (DESIGN.md section 4) or goal, with the ratio. ``--skip-run`` only rebuilds the summary from the
+existing JSON files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from benchmarks import bench_env, bench_learner
+
+RESULTS = Path("benchmarks/results")
+
+
+def summarize(env: dict, learner: dict) -> dict:
+    rows = []
+    for r in env["results"]:
+        goal = env["goals"][r["observations"]]
+        rows.append({
+            "what": f"{r['config']} ({r['observations']})",
+            "value": r["decisions_per_s"], "unit": "decisions/s",
+            "reference": r["reference_decisions_per_s"], "ratio": r["ratio_to_reference"],
+            "goal": goal["min_ratio"], "outside_physics": r["outside_physics_share"],
+            "goal_outside_physics": goal["max_outside_physics"], "peak_mib": r["hwm_mib"],
+        })  # fmt: skip
+    lr = learner["results"]
+    ups = lr["updates_per_s"]
+    speedup = lr["fast_over_paper_cpu"]
+    rows.append({"what": "fast / paper network, updates per second at batch 32 (CPU)", "value": speedup,
+                 "unit": "x", "reference": None, "ratio": speedup, "goal": 20.0})  # fmt: skip
+    for key, value in ups.items():
+        rows.append({"what": f"{key} updates per second (batch 32)", "value": value, "unit": "updates/s",
+                     "reference": 0.1 if key == "paper/cpu" else None, "ratio": None, "goal": None})  # fmt: skip
+    memory = lr["replay_memory"]
+    rows.append({"what": f"replay memory, {memory['transitions']} transitions x {memory['channels']} channels",
+                 "value": memory["mib"], "unit": "MiB", "reference": memory["reference_mib_float32"],
+                 "ratio": memory["fraction_of_reference"], "goal": memory["goal_fraction"]})  # fmt: skip
+    for t in lr["training"]:
+        rows.append({"what": f"training decisions per second, {t['workers']} env worker(s), fast network",
+                     "value": t["decisions_per_s"], "unit": "decisions/s", "reference": None, "ratio": None,
+                     "goal": None})  # fmt: skip
+    return {"env_timestamp": env["timestamp"], "learner_timestamp": learner["timestamp"], "machine": env["machine"],
+            "rows": rows}  # fmt: skip
+
+
+def to_markdown(summary: dict) -> str:
+    def fmt(v, digits=2):
+        return "-" if v is None else f"{v:.{digits}f}"
+
+    lines = [f"# Benchmark summary (env {summary['env_timestamp']}, learner {summary['learner_timestamp']})", "",
+             "| what | value | unit | reference | ratio | goal | outside physics | peak MiB |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in summary["rows"]:
+        cells = [r["what"], fmt(r["value"]), r["unit"], fmt(r["reference"]), fmt(r["ratio"]), fmt(r.get("goal")),
+                 fmt(r.get("outside_physics")), fmt(r.get("peak_mib"), 0)]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Env ratios: decisions per second against the reference implementation's figures on the same kind of "
+              "machine (DESIGN.md section 4); replay memory against the reference's float32 arrays (1.5 GB at C = 4, "
+              "scaled to C); the paper network's reference is about 10 s per update on two CPU cores."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.summary", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=15.0, help="env benchmark seconds per configuration")
+    parser.add_argument("--skip-run", action="store_true", help="only rebuild the summary from existing results")
+    args = parser.parse_args(argv)
+    env_path, learner_path = RESULTS / "bench_env.json", RESULTS / "bench_learner.json"
+    if not args.skip_run:
+        bench_env.main(["--seconds", str(args.seconds), "--observations", "raycast", "render"])
+        bench_learner.main([])
+    summary = summarize(json.loads(env_path.read_text()), json.loads(learner_path.read_text()))
+    (RESULTS / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    text = to_markdown(summary)
+    (RESULTS / "summary.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
