@@ -33,7 +33,8 @@ import sim_env
 from benchmarks.bench_env import machine_info
 from marl_agents.config import train_config
 from marl_agents.learner import TypeLearner
-from marl_agents.replay import make_replay_buffer, transitions_to_tensordict
+from marl_agents.memory import trim_heap
+from marl_agents.replay import add_transitions, make_replay_buffer
 from marl_agents.train import Trainer
 from marl_agents.transitions import MacroTransition
 
@@ -101,9 +102,14 @@ def replay_memory(capacity: int = 10_000, distinct: int = 300) -> dict[str, Any]
     buffer = make_replay_buffer(capacity, 32)
     for start in range(0, capacity, 100):
         batch = [transitions[(start + i) % distinct] for i in range(100)]
-        buffer.extend(transitions_to_tensordict(batch))
+        add_transitions(buffer, batch)
+        if start % 200 == 0:
+            trim_heap()  # as the trainer does (marl_agents/memory.py)
     gc.collect()
+    trim_heap()
     used = _rss_bytes() - before
+    # What the buffer itself holds: the compressed tensors' bytes.
+    held = sum(v.untyped_storage().nbytes() for item in buffer.storage._storage for v in item.values())
     reference = REFERENCE_BUFFER_BYTES_C4 * channels / 4
     return {
         "experiment": experiment,
@@ -111,6 +117,7 @@ def replay_memory(capacity: int = 10_000, distinct: int = 300) -> dict[str, Any]
         "transitions": len(buffer),
         "bytes": used,
         "mib": used / 2**20,
+        "compressed_mib": held / 2**20,
         "reference_mib_float32": reference / 2**20,
         "fraction_of_reference": used / reference,
         "goal_fraction": MEMORY_FRACTION_GOAL,
@@ -161,7 +168,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{network:5s} cuda: {rate:8.2f} updates/s (mixed precision)", flush=True)
     memory = replay_memory()
     results["replay_memory"] = memory
-    print(f"replay: {memory['transitions']} transitions x {memory['channels']} channels in {memory['mib']:.1f} MiB "
+    print(f"replay: {memory['transitions']} transitions x {memory['channels']} channels: process memory grew by "
+          f"{memory['mib']:.1f} MiB ({memory['compressed_mib']:.1f} MiB of compressed tensors) "
           f"= {memory['fraction_of_reference']:.3f} of the reference's {memory['reference_mib_float32']:.0f} MiB "
           f"(goal <= {MEMORY_FRACTION_GOAL})", flush=True)  # fmt: skip
     results["training"] = []

@@ -15,8 +15,17 @@ from marl_agents.config import ConfigError, TrainConfig, parse_overrides, schedu
 from marl_agents.learner import TypeLearner
 from marl_agents.networks import NETWORKS, build_network
 from marl_agents.policy import TeamPolicy
-from marl_agents.train import Trainer
 from marl_agents.transitions import MacroTransition, MacroTransitionStitcher
+
+
+def __getattr__(name: str):
+    # Lazy, so that `python -m marl_agents.train` does not import its own module twice.
+    if name == "Trainer":
+        from marl_agents.train import Trainer
+
+        return Trainer
+    raise AttributeError(f"module 'marl_agents' has no attribute {name!r}")
+
 
 __all__ = [
     "NETWORKS",

@@ -24,7 +24,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from marl_agents.config import TrainConfig
 from marl_agents.networks import FlatQValues, build_network, mark_target_statistics
-from marl_agents.replay import make_replay_buffer, sample_batch, transitions_to_tensordict
+from marl_agents.replay import add_transitions, make_replay_buffer, sample_batch
 from marl_agents.transitions import MacroTransition
 
 MAP_SIZE = 96
@@ -115,7 +115,7 @@ class TypeLearner:
     # -- learning ----------------------------------------------------------------------------------------------
     def store(self, transitions: list[MacroTransition]) -> None:
         if transitions:
-            self.buffer.extend(transitions_to_tensordict(transitions))
+            add_transitions(self.buffer, transitions)
 
     def can_update(self) -> bool:
         return len(self.buffer) >= self.config.batch_size

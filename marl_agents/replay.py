@@ -1,10 +1,11 @@
 """Per-robot-type replay: TorchRL's ``TensorDictReplayBuffer`` over a compressed storage.
 
 States are kept as float16 and zstd-compressed by TorchRL's ``CompressedListStorage``: the egocentric maps are
-mostly flat regions, so a 5 x 96 x 96 state takes about 3 to 8 KB instead of 184 KB of float32 (the reference's
-FIFO of float32 arrays holds about 1.5 GB at C = 4). A transition keeps its next state as well (the reference shares
-one array between a transition's next state and the following one's state); compressed, that costs less than the
-bookkeeping it would take to share.
+mostly flat regions, so a 5 x 96 x 96 state takes a few KB instead of 184 KB of float32 (the reference's FIFO of
+float32 arrays holds about 1.5 GB at C = 4). A transition keeps its next state as well (the reference shares one
+array between a transition's next state and the following one's state); compressed, that costs less than the
+bookkeeping it would take to share. The storage compresses only top-level tensors, so transitions are stored with
+flattened keys (``"next.observation"``) and unflattened when sampled.
 
 Checkpoints use :func:`export_buffer` / :func:`import_buffer`: plain tensors and numbers, loadable with
 ``torch.load(weights_only=True)`` (TorchRL's own ``dumps`` writes a pickle and one folder per item).
@@ -24,11 +25,29 @@ from marl_agents.transitions import MacroTransition
 
 STATE_DTYPE = torch.float16
 _EXPORT_CHUNK = 256
+_SEPARATOR = "."
+_ZSTD_LEVEL = 3
+
+
+def _zstd_compress(tensor: torch.Tensor) -> torch.Tensor:
+    data = zstandard.ZstdCompressor(level=_ZSTD_LEVEL).compress(tensor.contiguous().numpy().tobytes())
+    return torch.frombuffer(bytearray(data), dtype=torch.uint8)
+
+
+def _zstd_decompress(compressed: torch.Tensor, metadata: dict) -> torch.Tensor:
+    raw = zstandard.ZstdDecompressor().decompress(compressed.numpy().tobytes())
+    return torch.frombuffer(bytearray(raw), dtype=metadata["dtype"]).reshape(metadata["shape"])
 
 
 def make_replay_buffer(capacity: int, batch_size: int) -> TensorDictReplayBuffer:
     """A FIFO of ``capacity`` transitions sampled uniformly, ``batch_size`` at a time."""
-    return TensorDictReplayBuffer(storage=CompressedListStorage(capacity), batch_size=batch_size)
+    storage = CompressedListStorage(capacity, compression_fn=_zstd_compress, decompression_fn=_zstd_decompress)
+    return TensorDictReplayBuffer(storage=storage, batch_size=batch_size)
+
+
+def add_transitions(buffer: TensorDictReplayBuffer, transitions: Sequence[MacroTransition]) -> None:
+    """Append macro-transitions (flattened, so that every tensor, the next state included, is compressed)."""
+    buffer.extend(transitions_to_tensordict(transitions).flatten_keys(_SEPARATOR))
 
 
 def transitions_to_tensordict(transitions: Sequence[MacroTransition]) -> TensorDict:
@@ -58,8 +77,8 @@ def transitions_to_tensordict(transitions: Sequence[MacroTransition]) -> TensorD
 
 
 def sample_batch(buffer: TensorDictReplayBuffer, device: torch.device) -> TensorDictBase:
-    """One batch as a contiguous tensordict on ``device``."""
-    return buffer.sample().contiguous().to(device)
+    """One batch as a contiguous tensordict on ``device``, in the nested layout of ``DQNLoss``."""
+    return buffer.sample().contiguous().unflatten_keys(_SEPARATOR).to(device)
 
 
 def export_buffer(buffer: TensorDictReplayBuffer) -> dict:
@@ -69,7 +88,7 @@ def export_buffer(buffer: TensorDictReplayBuffer) -> dict:
     n = len(buffer)
     for start in range(0, n, _EXPORT_CHUNK):
         items = buffer.storage.get(list(range(start, min(n, start + _EXPORT_CHUNK))))
-        td = torch.stack(list(items)).flatten_keys(".")
+        td = torch.stack(list(items))
         chunk = {}
         for key, value in td.items():
             array = value.numpy()
@@ -92,5 +111,5 @@ def import_buffer(buffer: TensorDictReplayBuffer, exported: dict) -> None:
             torch_dtype = getattr(torch, dtype)
             raw = decompressor.decompress(chunk[key].numpy().tobytes())
             values[key] = torch.frombuffer(bytearray(raw), dtype=torch_dtype).reshape(rows, *shape)
-        buffer.extend(TensorDict(values, batch_size=[rows]).unflatten_keys("."))
+        buffer.extend(TensorDict(values, batch_size=[rows]))
     buffer.writer.load_state_dict(exported["writer"])

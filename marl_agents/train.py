@@ -29,9 +29,12 @@ from marl_agents.config import ConfigError, TrainConfig, load_config, parse_over
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
 from marl_agents.logs import RunLogger
+from marl_agents.memory import trim_heap
 from marl_agents.policy import TeamPolicy, robot_type
 from marl_agents.replay import export_buffer, import_buffer
 from marl_agents.transitions import MacroTransitionStitcher
+
+TRIM_EVERY = 200  # steps between returning freed heap memory to the OS (marl_agents/memory.py)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -154,6 +157,8 @@ class Trainer:
         for learner in self.policy.learners.values():
             learner.step_target()
         self.step = t + 1
+        if self.step % TRIM_EVERY == 0:
+            trim_heap()
 
     def _take(self, k: int) -> StepResult:
         if self.held[k] is not None:

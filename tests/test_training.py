@@ -154,21 +154,28 @@ def test_marl_train_then_marl_eval_and_enjoy_in_a_subprocess(tmp_path):
 
 
 def test_replay_buffer_export_round_trip_keeps_slots_and_cursor():
-    from marl_agents.replay import export_buffer, import_buffer, make_replay_buffer, transitions_to_tensordict
+    from marl_agents.replay import add_transitions, export_buffer, import_buffer, make_replay_buffer, sample_batch
     from marl_agents.transitions import MacroTransition
 
     rng = np.random.default_rng(0)
     buffer = make_replay_buffer(8, 2)
     for i in range(11):
-        t = MacroTransition("a", rng.random((2, 96, 96)).astype(np.float32), i, float(i),
-                            rng.random((2, 96, 96)).astype(np.float32), i % 3 == 0, False, 10 + i)  # fmt: skip
-        buffer.extend(transitions_to_tensordict([t]))
+        state, next_state = np.zeros((2, 2, 96, 96), np.float32)
+        state[0, : i + 1], next_state[1, :, : i + 2] = rng.random(), rng.random()  # map-like: flat regions
+        t = MacroTransition("a", state, i, float(i), next_state, i % 3 == 0, False, 10 + i)
+        add_transitions(buffer, [t])
     restored = make_replay_buffer(8, 2)
     import_buffer(restored, export_buffer(buffer))
     assert restored.writer.state_dict() == buffer.writer.state_dict() == {"_cursor": 3, "_write_count": 11}
     a, b = torch.stack(buffer.storage.get(list(range(8)))), torch.stack(restored.storage.get(list(range(8))))
     assert all(torch.equal(a[k], b[k]) for k in a.keys(True, True))
     assert a["observation"].dtype == torch.float16
+    # Every tensor is compressed, the next state included (the storage keeps nested tensordicts as they are).
+    stored = buffer.storage._storage[0]
+    assert all(isinstance(v, torch.Tensor) and v.dtype == torch.uint8 for v in stored.values())
+    assert stored["next.observation"].numel() < 2 * 96 * 96 * 2 / 4
+    batch = sample_batch(buffer, torch.device("cpu"))
+    assert batch["next", "observation"].shape == (2, 2, 96, 96) and batch["next", "reward"].shape == (2, 1)
 
 
 def test_predicted_intention_trains_a_predictor_and_acts_on_it_late(tmp_path):
