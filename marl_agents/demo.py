@@ -23,7 +23,7 @@ from marl_agents.enjoy import record_episode
 from marl_agents.evaluate import load_policy, plot_curves, run_episodes, summarize
 from marl_agents.train import Trainer
 
-DEFAULT_EXPERIMENT = "rescue_4-small_empty-ours"
+DEFAULT_EXPERIMENT = "rescue_1-small_empty-base"
 CUTOFFS = (2_500, 5_000, 10_000)
 
 
@@ -43,7 +43,7 @@ def results_table(summaries: dict[str, dict], experiment: str, decisions: int) -
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="marl-demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"default {DEFAULT_EXPERIMENT}")
-    parser.add_argument("--decisions", type=int, default=1200, help="training budget in team decisions")
+    parser.add_argument("--decisions", type=int, default=900, help="training budget in team decisions")
     parser.add_argument("--episodes", type=int, default=5, help="test episodes per policy")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("outputs/marl_demo"))
