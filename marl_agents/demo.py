@@ -1,10 +1,11 @@
 """The README's main job: a short CPU training run with the ``fast`` network, then its evaluation.
 
-    python -m marl_agents.demo                      # about five minutes on two CPU cores
-    python -m marl_agents.demo --decisions 400 --episodes 3 --output outputs/quick
+    python -m marl_agents.demo                      # about six minutes on two CPU cores
+    python -m marl_agents.demo --experiment rescue_4-small_empty-ours --decisions 4000
 
-Trains a small team (by default four rescue robots with spatial intention maps in the small empty room) on a
-compressed version of the paper's schedule, evaluates the learnt policy and the random policy on the same seeded
+Trains a small team (by default one rescue robot in the small empty room, which learns within a few CPU minutes;
+four-robot teams need more: 1200 decisions of rescue_4-small_empty-ours were not enough) on a compressed version of
+the paper's schedule, evaluates the learnt policy and the random policy on the same seeded
 test episodes, and leaves in ``--output``: ``curves.png`` (objects against simulated ticks, trained vs random),
 ``episode.gif`` (the trained team with each decision's Q-value map), ``results.md`` and ``results.json`` (the
 evaluation table), and the run folder (config, checkpoints, logs) under ``run/``.
