@@ -108,7 +108,7 @@ def build_table(name: str, results: Mapping[str, Sequence[Mapping]], fixed_cutof
 
 def to_markdown(table: dict) -> str:
     variants = table["variants"]
-    head = ["team", "layout", "cutoff (ticks)", *[f"{v}: ours | paper" for v in variants]]
+    head = ["team", "layout", "cutoff (ticks)", *[f"{v}: ours \\| paper" for v in variants]]
     lines = [f"## {table['title']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in table["rows"]:
         cells = []
