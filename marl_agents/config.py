@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from marl_agents.networks import NETWORKS
 from sim_env import experiment_settings
 
 # Per-robot budgets (reference §8.3): the team budget is this times the robot count, for the costliest type present.
@@ -30,7 +31,6 @@ _BUDGET_PER_ROBOT = {"lifting": 40_000, "throwing": 40_000, "pushing": 60_000, "
 _GAMMAS = (0.2, 0.35, 0.5, 0.65, 0.75, 0.85)
 _GAMMA_START = {"lifting": 4, "throwing": 4, "pushing": 4, "rescue": 0}
 
-NETWORK_NAMES = ("paper", "fast")
 DISCOUNTS = ("constant", "smdp")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -74,7 +74,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "env", types.MappingProxyType(dict(self.env)))
         experiment_settings(self.experiment)  # raises with the valid names if unknown
-        _choice("network", self.network, NETWORK_NAMES)
+        _choice("network", self.network, NETWORKS)  # the registry, so a registered network is accepted
         _choice("discount", self.discount, DISCOUNTS)
         _choice("device", self.device, DEVICES)
         for name in ("total_decisions", "batch_size", "buffer_size", "train_every", "target_update_every",
