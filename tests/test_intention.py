@@ -109,3 +109,37 @@ def test_spatial_channels_one_dot_per_agent_and_zero_when_idle():
 def test_nonspatial_values_in_the_receivers_frame():
     values = nonspatial_values((0.0, 0.0, np.pi / 2), [np.array([0.1, 0.2]), None])
     np.testing.assert_allclose(values, [0.025 * 0.1, 0.025 * 0.2, 0.0, 0.0], atol=1e-7)
+
+
+def _skimage_path_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float, constant) -> None:
+    """The rasterisation the compiled kernel replaces: skimage's Bresenham line and np.linspace per segment."""
+    from skimage.draw import line
+
+    i, j = grid.world_to_pixel(path)
+    pixels = np.stack([np.atleast_1d(i), np.atleast_1d(j)], axis=1)
+    start = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1) * scale)])
+    for k in range(len(path) - 1):
+        rr, cc = line(*pixels[k], *pixels[k + 1])
+        values = (
+            np.linspace(1 - start[k], 1 - start[k + 1], len(rr)) if constant is None else np.full(len(rr), constant)
+        )
+        if k != len(path) - 2:
+            rr, cc, values = rr[:-1], cc[:-1], values[:-1]
+        np.maximum.at(image, (rr, cc), np.clip(values, 0.0, 1.0).astype(np.float32))
+
+
+def test_compiled_path_rasteriser_matches_skimage_lines_and_linspace_values():
+    from sim_env.intention.encodings import _ramp_into
+
+    grid = MapGrid(1.2, 1.2, 96)
+    rng = np.random.default_rng(0)
+    for trial in range(400):
+        path = rng.uniform(-0.6, 0.6, (int(rng.integers(1, 6)), 2))
+        if trial % 7 == 0 and len(path) > 1:
+            path[1] = path[0]  # a zero-length segment
+        scale, constant = float(rng.choice([0.5, 1.0, 2.0])), (None if trial % 3 else 0.7)
+        background = rng.uniform(0, 1, grid.shape).astype(np.float32) * (trial % 5 == 0)
+        expected, actual = background.copy(), background.copy()
+        _skimage_path_into(expected, grid, path, scale, constant)
+        _ramp_into(actual, grid, path, scale, constant)
+        np.testing.assert_array_equal(actual, expected)

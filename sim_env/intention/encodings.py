@@ -12,9 +12,9 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from skimage.draw import line as bresenham
 from skimage.morphology import disk
 
+from sim_env.intention.kernels import draw_path
 from sim_env.mapping.grid import MapGrid
 
 NONSPATIAL_SCALE = 0.025
@@ -43,19 +43,12 @@ def _ramp_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float,
     With ``constant`` the whole path gets that value instead (the binary encoding).
     """
     path = np.asarray(path, dtype=np.float64)
-    pixels = _pixels(grid, path)
+    if len(path) < 2:
+        return
+    pixels = _pixels(grid, path).astype(np.int64)
     seg_lengths = np.linalg.norm(np.diff(path, axis=0), axis=1) * scale
-    start = np.concatenate([[0.0], np.cumsum(seg_lengths)])
-    last = len(path) - 2
-    for k in range(len(path) - 1):
-        rr, cc = bresenham(*pixels[k], *pixels[k + 1])
-        if constant is None:
-            values = np.linspace(1.0 - start[k], 1.0 - start[k + 1], len(rr))
-        else:
-            values = np.full(len(rr), constant)
-        if k != last:
-            rr, cc, values = rr[:-1], cc[:-1], values[:-1]
-        np.maximum.at(image, (rr, cc), np.clip(values, 0.0, 1.0).astype(np.float32))
+    values = 1.0 - np.concatenate([[0.0], np.cumsum(seg_lengths)])
+    draw_path(image, pixels, values, 0.0 if constant is None else float(constant), constant is not None)
 
 
 def ramp_map(paths: Sequence[np.ndarray], grid: MapGrid, scale: float = 1.0, thickness: int = 2) -> np.ndarray:

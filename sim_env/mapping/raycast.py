@@ -12,17 +12,18 @@ the resulting maps against the rendered path on every layout.
 from __future__ import annotations
 
 import math
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from sim_env.layouts.base import RECEPTACLE_SIZE, WALL_HEIGHT
+from sim_env.mapping import viewshed
 from sim_env.mapping.camera import UNKNOWN, CameraSpec, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
-from sim_env.mapping.raster import fill_polygons, object_polygons, to_cv_fill_points
+from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons, to_cv_fill_points
 from sim_env.robots.spec import (
     BACKPACK_OFFSET,
     BACKPACK_RADIUS,
@@ -38,6 +39,7 @@ from sim_env.robots.spec import (
 if TYPE_CHECKING:
     from sim_env.core import Simulation
     from sim_env.robots.robot import Robot
+    from sim_env.robots.spec import RobotSpec
 
 # Scene codes, in the order a frame writes them (the reference keeps each cell's highest point of a frame).
 CODE_FLOOR, CODE_RECEPTACLE, CODE_ROBOT_BASE, CODE_OBJECT, CODE_ROBOT, CODE_CARRIED, CODE_OBSTACLE = range(7)
@@ -58,6 +60,7 @@ GRAZING_MAX_GAP = 0.1  # farther apart, neighbouring azimuths meet different par
 FACE_BISECTIONS = 4  # 5 mm range steps -> 0.3 mm
 FACE_OFFSET = 0.0006  # rendered face points sit about 0.6 mm in front of the face (measured, frontal view)
 MAX_RANGE = 1.18  # just beyond the farthest floor point within the 1 m far plane (1.16 m)
+REACH_MARGIN = 0.01  # beyond the nearest-pixel lookups' reach (a scene pixel is 1.3 mm)
 
 
 def polygon_edges(polygon: np.ndarray) -> np.ndarray:
@@ -71,52 +74,12 @@ def exact_faces(segments: np.ndarray, ex: float, ey: float, ux: np.ndarray, uy: 
     """Refine face distances along rays from (ex, ey) to the nearest outline edge within ``tolerance`` of the
     estimate (the sampled scene is millimetre-coarse; the geometry is exact). Rays with no such edge keep it.
     Returns the distances, the met edges' normals (facing the eye) and their indices (-1: none).
-
-    Each edge is tested only against the rays whose directions fall within the angle it spans from the eye.
     """
-    if len(ux) == 0 or len(segments) == 0:
-        return estimate, -np.stack([ux, uy], axis=1), np.full(len(ux), -1)
-    eye = np.array([ex, ey])
-    rel_a, rel_b = segments[:, 0] - eye, segments[:, 1] - eye
-    ray_angle = np.arctan2(uy, ux)
-    reference = float(np.arctan2(uy.mean(), ux.mean()))
-
-    def relative(v: np.ndarray) -> np.ndarray:
-        return (np.arctan2(v[:, 1], v[:, 0]) - reference + np.pi) % (2 * np.pi) - np.pi
-
-    rays = (ray_angle - reference + np.pi) % (2 * np.pi) - np.pi
-    order = np.argsort(rays)
-    rays_sorted = rays[order]
-    ang_a, ang_b = relative(rel_a), relative(rel_b)
-    lo, hi = np.minimum(ang_a, ang_b), np.maximum(ang_a, ang_b)
-    spans_behind = (hi - lo) > np.pi  # an edge crossing the direction straight behind: never in view
-    start = np.searchsorted(rays_sorted, lo - 1e-9)
-    stop = np.searchsorted(rays_sorted, hi + 1e-9, side="right")
-    counts = np.where(spans_behind, 0, stop - start)
-    if counts.sum() == 0:
-        return estimate, -np.stack([ux, uy], axis=1), np.full(len(ux), -1)
-    seg_index = np.repeat(np.arange(len(segments)), counts)
-    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    ray_index = order[np.repeat(start, counts) + offsets]
-    a, d = rel_a[seg_index], segments[seg_index, 1] - segments[seg_index, 0]
-    px, py = ux[ray_index], uy[ray_index]
-    denom = px * d[:, 1] - py * d[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (a[:, 0] * d[:, 1] - a[:, 1] * d[:, 0]) / denom
-    tolerance = np.broadcast_to(np.asarray(tolerance, dtype=np.float64), estimate.shape)
-    valid = (np.abs(denom) > 1e-12) & (np.abs(t - estimate[ray_index]) <= tolerance[ray_index])
-    best = np.full(len(ux), np.inf)
-    np.minimum.at(best, ray_index[valid], t[valid])
-    # The normal of the edge each ray meets (facing the eye); rays with no exact edge face straight back.
-    normal = -np.stack([ux, uy], axis=1)
-    hit = valid & (t == best[ray_index])
-    edge = d[hit] / np.linalg.norm(d[hit], axis=1, keepdims=True)
-    n = np.stack([-edge[:, 1], edge[:, 0]], axis=1)
-    n *= np.where((n * np.stack([px[hit], py[hit]], axis=1)).sum(axis=1) > 0, -1.0, 1.0)[:, None]
-    normal[ray_index[hit]] = n
-    segment = np.full(len(ux), -1)
-    segment[ray_index[hit]] = seg_index[hit]
-    return np.where(np.isfinite(best), best, estimate), normal, segment
+    estimate = np.ascontiguousarray(estimate, dtype=np.float64)
+    tolerance = np.ascontiguousarray(np.broadcast_to(np.asarray(tolerance, dtype=np.float64), estimate.shape))
+    segments = np.ascontiguousarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+    return viewshed.exact_faces(segments, float(ex), float(ey), np.asarray(ux, np.float64),
+                                np.asarray(uy, np.float64), estimate, tolerance)  # fmt: skip
 
 
 def fill_grazing_faces(fx: np.ndarray, fy: np.ndarray, codes: np.ndarray, azimuth_bin: np.ndarray,
@@ -142,6 +105,35 @@ def fill_grazing_faces(fx: np.ndarray, fy: np.ndarray, codes: np.ndarray, azimut
     return np.concatenate([fx, nx]), np.concatenate([fy, ny]), np.concatenate([codes, codes[order][start]])
 
 
+@lru_cache(maxsize=64)
+def _local_profile(spec: RobotSpec, carrying: bool) -> tuple[np.ndarray, tuple[tuple[int, int, int], ...]]:
+    """A robot's camera-visible outline in its own frame: all parts' vertices (P, 2) and (start, stop, code) each."""
+
+    def box(back: float, front: float, half: float) -> list[tuple[float, float]]:
+        return [(back, -half), (front, -half), (front, half), (back, half)]
+
+    top_front = BACKPACK_OFFSET + TOP_LENGTH
+    parts = [
+        (box(top_front, spec.end_effector_location, HALF_WIDTH), CODE_ROBOT_BASE),
+        (box(BACKPACK_OFFSET, top_front, HALF_WIDTH), CODE_ROBOT),
+        (_BACKPACK_CIRCLE, CODE_ROBOT),
+    ]
+    if carrying:
+        parts.append((box(spec.carry_forward - OBJECT_HALF, spec.carry_forward + OBJECT_HALF, OBJECT_HALF),
+                      CODE_CARRIED))  # fmt: skip
+    bounds, start = [], 0
+    for vertices, code in parts:
+        bounds.append((start, start + len(vertices), code))
+        start += len(vertices)
+    return np.array([v for vertices, _ in parts for v in vertices]), tuple(bounds)
+
+
+@lru_cache(maxsize=64)
+def profile_extent(spec: RobotSpec, carrying: bool) -> float:
+    """The farthest a robot's camera-visible outline reaches from its pose (m)."""
+    return float(np.hypot(*_local_profile(spec, carrying)[0].T).max())
+
+
 def robot_profile(robot: Robot) -> list[tuple[np.ndarray, int]]:
     """Another robot as seen by a camera: its low base front, its full-height body and what it carries.
 
@@ -149,24 +141,9 @@ def robot_profile(robot: Robot) -> list[tuple[np.ndarray, int]]:
     """
     x, y, h = robot.pose()
     c, s = math.cos(h), math.sin(h)
-    spec = robot.spec
-
-    def box(back: float, front: float, half: float) -> np.ndarray:
-        return np.array([(x + u * c - v * s, y + u * s + v * c)
-                         for u, v in ((back, -half), (front, -half), (front, half), (back, half))])  # fmt: skip
-
-    top_front = BACKPACK_OFFSET + TOP_LENGTH
-    disk = _BACKPACK_CIRCLE
-    backpack = np.array([(x + u * c - v * s, y + u * s + v * c) for u, v in disk])
-    parts = [
-        (box(top_front, spec.end_effector_location, HALF_WIDTH), CODE_ROBOT_BASE),
-        (box(BACKPACK_OFFSET, top_front, HALF_WIDTH), CODE_ROBOT),
-        (backpack, CODE_ROBOT),
-    ]
-    if robot.carrying:
-        parts.append((box(spec.carry_forward - OBJECT_HALF, spec.carry_forward + OBJECT_HALF, OBJECT_HALF),
-                      CODE_CARRIED))  # fmt: skip
-    return parts
+    local, bounds = _local_profile(robot.spec, bool(robot.carrying))
+    world = local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
+    return [(world[i:j], code) for i, j, code in bounds]
 
 
 _BACKPACK_CIRCLE = [(BACKPACK_OFFSET + BACKPACK_RADIUS * math.cos(a), BACKPACK_RADIUS * math.sin(a))
@@ -217,19 +194,22 @@ class RaycastCamera:
         # A sample's top is within the far plane (z-depth r cos a cos p + (H - h) sin p <= far) when it is at
         # least this tall (the camera looks down, so taller tops are nearer along its axis).
         min_height = spec.height + (ranges[None] * ca * math.cos(pitch) - spec.far) / -math.sin(pitch)
+        far = self._far_points(azimuths, ranges)
+        far_ceiling = np.full(AZIMUTH_SAMPLES, -np.inf, np.float32)
+        np.maximum.at(far_ceiling, far[2], far[4])
         return {
             "along": (ranges[None] * ca).astype(np.float32),  # (A, M) offsets from the eye's ground point
             "left": (ranges[None] * sa).astype(np.float32),
-            "low": low[:, None].astype(np.float32),
-            "high": np.minimum(high, 0.0)[:, None].astype(np.float32),  # the top row is horizontal
+            "low": low.astype(np.float32),
+            "high": np.minimum(high, 0.0).astype(np.float32),  # the top row is horizontal
             "elevation": elevation_by_code,
             "min_height": min_height.astype(np.float32),
-            "cos": ca.astype(np.float32),
-            "sin": sa.astype(np.float32),
-            "range_index": np.arange(len(ranges)),
+            "cos_az": ca[:, 0].astype(np.float32),
+            "sin_az": sa[:, 0].astype(np.float32),
             "ranges": ranges,
             "steps": steps,
-            "far": self._far_points(azimuths, ranges),
+            "far": far,
+            "far_ceiling": far_ceiling,
         }
 
     def _far_points(self, azimuths: np.ndarray, ranges: np.ndarray):
@@ -259,30 +239,35 @@ class RaycastCamera:
         parts += [polygon_edges(p) for p, _ in profiles]
         return np.concatenate(parts)
 
-    @staticmethod
-    def _face_distance(scene_map, scene: MapGrid, ex, ey, ux, uy, near, far, height) -> np.ndarray:
-        """Bisect where each ray (from the eye along (ux, uy)) first meets a cell at least ``height`` tall."""
-        if len(near) == 0:  # nothing rises in view (OpenCV refuses empty maps)
-            return np.asarray(far, dtype=np.float64)
-        rows, cols = scene.shape
-        ppm = scene.pixels_per_metre
-        for _ in range(FACE_BISECTIONS):
-            mid = (near + far) / 2
-            mx = (cols / 2 + (ex + ux * mid) * ppm - 0.5).astype(np.float32)[None]
-            my = (rows / 2 - (ey + uy * mid) * ppm - 0.5).astype(np.float32)[None]
-            code = cv2.remap(scene_map, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                             borderValue=CODE_OBSTACLE)[0]  # fmt: skip
-            inside = CODE_HEIGHT[code] >= height
-            far = np.where(inside, mid, far)
-            near = np.where(inside, near, mid)
-        return far
-
     # -- per capture ----------------------------------------------------------------------------------------
-    def _dynamic_shapes(self, sim: Simulation, viewer: Robot):
-        """Object squares (n, 4, 2) and the other robots' (polygon, code) parts, read once per capture."""
+    def _dynamic_shapes(self, sim: Simulation, viewer: Robot, eye: tuple[float, float], heading: float):
+        """Object squares (n, 4, 2) and the other robots' (polygon, code) parts that samples can meet.
+
+        Every sample lies in front of the eye within ``MAX_RANGE``; what lies wholly beyond cannot change a
+        capture, so it is neither drawn nor intersected (in large rooms most objects are out of reach).
+        """
+        ex, ey = eye
+        c, s = math.cos(heading), math.sin(heading)
+
+        def within_reach(x: np.ndarray, y: np.ndarray, extent: float | np.ndarray) -> np.ndarray:
+            dx, dy = x - ex, y - ey
+            margin = extent + REACH_MARGIN
+            return (np.hypot(dx, dy) <= MAX_RANGE + margin) & (dx * c + dy * s >= -margin)
+
         available = sim.objects.available()
-        squares = object_polygons(sim.objects.poses(available)) if len(available) else np.zeros((0, 4, 2))
-        profiles = [part for r in sim.robots if r is not viewer for part in robot_profile(r)]
+        squares = np.zeros((0, 4, 2))
+        if len(available):
+            poses = sim.objects.poses(available)
+            near = within_reach(poses[:, 0], poses[:, 1], OBJECT_HALF * math.sqrt(2))
+            if near.any():
+                squares = object_polygons(poses[near])
+        profiles = []
+        for r in sim.robots:
+            if r is viewer:
+                continue
+            x, y, _ = r.pose()
+            if within_reach(x, y, profile_extent(r.spec, bool(r.carrying))):
+                profiles += robot_profile(r)
         return squares, profiles
 
     def _draw_dynamic(self, sim: Simulation, squares: np.ndarray, profiles) -> tuple[np.ndarray, list]:
@@ -290,15 +275,22 @@ class RaycastCamera:
         grid = self.scene_grid(sim)
         static = self._static_codes(sim)
         work = self._work
-        polygons = [(pts, CODE_OBJECT) for pts in to_cv_fill_points(grid, squares)] if len(squares) else []
-        polygons += [(to_cv_fill_points(grid, poly), code) for poly, code in profiles]
-        boxes = []
+        # One fillPoly per polygon: a single call over several leaves their overlaps unfilled (even-odd rule).
+        polygons = list(to_cv_fill_points(grid, squares)) if len(squares) else []
+        codes = [CODE_OBJECT] * len(polygons)
+        for poly, code in profiles:
+            polygons.append(to_cv_fill_points(grid, poly))
+            codes.append(code)
+        for pts, code in zip(polygons, codes, strict=True):
+            cv2.fillPoly(work, [pts], code, cv2.LINE_8, SHIFT)
+        # The pixel boxes (first row, last row, first column, last column) to restore afterwards.
+        if not polygons:
+            return work, []
         rows, cols = static.shape
-        for pts, code in polygons:
-            cv2.fillPoly(work, [pts], code, cv2.LINE_8, 4)
-            lo = np.maximum((pts.min(axis=0) >> 4) - 1, 0)
-            hi = (pts.max(axis=0) >> 4) + 2
-            boxes.append((lo[1], min(hi[1], rows), lo[0], min(hi[0], cols)))
+        corners = np.array([[pts.min(axis=0), pts.max(axis=0)] for pts in polygons]).reshape(-1, 4) >> SHIFT
+        corners += (-1, -1, 2, 2)
+        np.clip(corners, 0, (cols, rows, cols, rows), out=corners)
+        boxes = corners[:, [1, 3, 0, 2]].tolist()
         return work, boxes
 
     def _restore(self, sim: Simulation, boxes) -> None:
@@ -341,50 +333,28 @@ class RaycastCamera:
         scene = self.scene_grid(sim)
         rows, cols = scene.shape
         ppm = scene.pixels_per_metre
-        # Map pixels of the samples (OpenCV coordinates: pixel centres at integers).
-        along, left = polar["along"], polar["left"]
-        map_x = along * np.float32(c * ppm) - left * np.float32(s * ppm) + np.float32(cols / 2 - 0.5 + ex * ppm)
-        map_y = along * np.float32(-s * ppm) - left * np.float32(c * ppm) + np.float32(rows / 2 - 0.5 - ey * ppm)
-        squares, profiles = self._dynamic_shapes(sim, robot)
+        squares, profiles = self._dynamic_shapes(sim, robot, (ex, ey), h)
         scene_map, boxes = self._draw_dynamic(sim, squares, profiles)
-        codes = cv2.remap(scene_map, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                          borderValue=CODE_OBSTACLE)  # fmt: skip
-        heights = CODE_HEIGHT_32.take(codes)
-        elevation = polar["elevation"][codes, polar["range_index"]]
-        reach = np.maximum.accumulate(elevation, axis=1)
-        before = np.empty_like(reach)
-        before[:, 0] = -np.pi / 2
-        before[:, 1:] = reach[:, :-1]
+        # Per azimuth, the world direction of its rays (float32 like the sample tables).
+        az_x = polar["cos_az"] * np.float32(c) - polar["sin_az"] * np.float32(s)
+        az_y = polar["cos_az"] * np.float32(s) + polar["sin_az"] * np.float32(c)
         # A sample is seen when some ray of the frustum passes above everything nearer and meets it: the rays
-        # between the largest elevation of the nearer samples and this sample's own top.
-        seen = np.minimum(elevation, polar["high"]) > np.maximum(before, polar["low"])
-        seen &= heights >= polar["min_height"]
-        k_seen, m_seen = np.nonzero(seen)
-        seen_codes = codes[k_seen, m_seen]
-        seen_heights = heights[k_seen, m_seen]
-        # A sample higher than the one before it is a front face. Its rays land on the face, so find the face
-        # to a fraction of a millimetre and put the point just in front of it, where the rendered camera puts
-        # it too (a face on a cell border then marks the cell in front, as in the reference).
-        rises = np.zeros(len(k_seen), bool)
-        inner = m_seen > 0
-        rises[inner] = seen_heights[inner] > heights[k_seen[inner], m_seen[inner] - 1]
-        ranges = polar["ranges"][m_seen]
-        ca, sa = polar["cos"][k_seen, 0], polar["sin"][k_seen, 0]
-        unit_x, unit_y = ca * c - sa * s, ca * s + sa * c
-        face = self._face_distance(
-            scene_map,
-            scene,
-            ex,
-            ey,
-            unit_x[rises],
-            unit_y[rises],
-            ranges[rises] - polar["steps"][m_seen[rises]],
-            ranges[rises],
-            seen_heights[rises],
-        )
+        # between the largest elevation of the nearer samples and this sample's own top. A seen sample higher
+        # than the one before it is a front face; its rays land on the face, so the sweep bisects the face to a
+        # fraction of a millimetre and the point goes just in front of it, where the rendered camera puts it too
+        # (a face on a cell border then marks the cell in front, as in the reference).
+        reach, k_seen, m_seen, seen_codes, seen_heights, rises, face = viewshed.sweep(
+            scene_map, polar["along"], polar["left"], polar["elevation"], CODE_HEIGHT_32, CODE_HEIGHT,
+            polar["low"], polar["high"], polar["far_ceiling"], polar["min_height"], polar["ranges"], polar["steps"],
+            np.float32(c * ppm), np.float32(s * ppm), ppm,
+            np.float32(cols / 2 - 0.5 + ex * ppm), np.float32(rows / 2 - 0.5 - ey * ppm),  # OpenCV pixel centres
+            float(ex), float(ey), az_x, az_y, FACE_BISECTIONS, CODE_OBSTACLE,
+        )  # fmt: skip
         self._restore(sim, boxes)
+        ranges = polar["ranges"][m_seen]
+        unit_x, unit_y = az_x[k_seen], az_y[k_seen]
         face, normal, segment = exact_faces(self._segments(sim, squares, profiles), ex, ey, unit_x[rises],
-                                            unit_y[rises], face, polar["steps"][m_seen[rises]])  # fmt: skip
+                                            unit_y[rises], face[rises], polar["steps"][m_seen[rises]])  # fmt: skip
         # Face points scatter about the face plane, so both the face's cell and the one in front get them.
         px, py = ex + unit_x * ranges, ey + unit_y * ranges
         fx = ex + unit_x[rises] * face + normal[:, 0] * FACE_OFFSET

@@ -1,0 +1,170 @@
+"""Compiled kernels of the raycast camera (numba): the viewshed sweep over the polar grid and exact face distances.
+
+One capture visits about 68 000 polar samples; as numpy array passes that costs some twenty temporaries of that size,
+so the sweep runs here as one loop per azimuth instead. The semantics are those of
+:mod:`sim_env.mapping.raycast`'s module docstring; the kernels only decide *what* is seen and where the faces are.
+
+``cache=True`` keeps the compiled code next to this file (or in numba's user cache when that is read-only), so only
+the first process on a machine pays the compilation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _nearest_code(scene, x, y, border):
+    """The scene code at map pixel (x, y) with OpenCV's INTER_NEAREST rounding and a constant border."""
+    col = int(np.rint(x))
+    row = int(np.rint(y))
+    if row < 0 or col < 0 or row >= scene.shape[0] or col >= scene.shape[1]:
+        return border
+    return scene[row, col]
+
+
+@njit(cache=True, nogil=True)
+def sweep(scene, along, left, elevation_by_code, code_height32, code_height, low, high, far_ceiling, min_height,
+          ranges, steps, cos_h, sin_h, ppm, origin_x, origin_y, ex, ey, unit_x, unit_y, bisections,
+          border):  # fmt: skip
+    """Visibility of every polar sample from the camera, with refined front faces.
+
+    Args:
+        scene: (rows, cols) uint8 scene codes, SCENE_UPSAMPLE times finer than the maps.
+        along, left: (A, M) float32 sample offsets from the eye's ground point in the camera's heading frame.
+        elevation_by_code: (codes, M) float32 elevation angle of a code's top at each range.
+        code_height32, code_height: (codes,) heights as float32 (sample heights) and float64 (face tests).
+        low, high: (A,) float32 elevation limits of the frustum at each azimuth.
+        far_ceiling: (A,) float32 highest elevation of the azimuth's far-plane points (-inf: none).
+        min_height: (A, M) float32, the lowest top within the far plane.
+        ranges, steps: (M,) float64 sample ranges and the step before each.
+        cos_h, sin_h: float32 heading cosine and sine times the scene's pixels per metre ``ppm``.
+        origin_x, origin_y: float32 map-pixel offsets of the eye.
+        ex, ey: the eye's ground point (m); unit_x, unit_y: (A,) float64 world ray directions per azimuth.
+        bisections: bisection steps of a face's range; border: the code outside the scene.
+
+    Returns:
+        reach (A, M) float32 running maximum elevation (inf once nothing farther can be seen); the seen
+        samples' azimuth and range bins, codes and heights; a rises flag per seen sample (a front face) and the
+        face range of each rise (m).
+    """
+    num_az, num_range = along.shape
+    rows, cols = scene.shape
+    reach = np.empty((num_az, num_range), np.float32)
+    capacity = num_az * num_range
+    k_seen = np.empty(capacity, np.int32)
+    m_seen = np.empty(capacity, np.int32)
+    codes = np.empty(capacity, np.uint8)
+    heights = np.empty(capacity, np.float32)
+    rises = np.empty(capacity, np.bool_)
+    face = np.empty(capacity, np.float64)
+    count = 0
+    half_pi = np.float32(-np.pi / 2)
+    for k in range(num_az):
+        before = half_pi
+        previous_height = np.float32(0.0)
+        lo, hi = low[k], high[k]
+        # Once the nearer samples rise above the frustum's top and every far-plane ray, nothing farther is seen.
+        ceiling = max(hi, far_ceiling[k])
+        for m in range(num_range):
+            if before >= ceiling:
+                reach[k, m:] = np.inf
+                break
+            a, b = along[k, m], left[k, m]
+            code = _nearest_code(scene, a * cos_h - b * sin_h + origin_x, a * -sin_h - b * cos_h + origin_y, border)
+            height = code_height32[code]
+            elevation = elevation_by_code[code, m]
+            top = elevation if elevation < hi else hi
+            bottom = before if before > lo else lo
+            if top > bottom and height >= min_height[k, m]:
+                k_seen[count] = k
+                m_seen[count] = m
+                codes[count] = code
+                heights[count] = height
+                rise = m > 0 and height > previous_height
+                rises[count] = rise
+                if rise:  # bisect where the ray first meets a cell at least this tall
+                    near, far = ranges[m] - steps[m], ranges[m]
+                    for _ in range(bisections):
+                        mid = (near + far) / 2
+                        fx = np.float32(cols / 2 + (ex + unit_x[k] * mid) * ppm - 0.5)
+                        fy = np.float32(rows / 2 - (ey + unit_y[k] * mid) * ppm - 0.5)
+                        if code_height[_nearest_code(scene, fx, fy, border)] >= height:
+                            far = mid
+                        else:
+                            near = mid
+                    face[count] = far
+                count += 1
+            if elevation > before:
+                before = elevation
+            reach[k, m] = before
+            previous_height = height
+    return reach, k_seen[:count], m_seen[:count], codes[:count], heights[:count], rises[:count], face[:count]
+
+
+@njit(cache=True, nogil=True)
+def _wrapped_angle(y, x, reference):
+    """Angle of (x, y) relative to ``reference``, in [-pi, pi)."""
+    return (math.atan2(y, x) - reference + math.pi) % (2 * math.pi) - math.pi
+
+
+@njit(cache=True, nogil=True)
+def exact_faces(segments, ex, ey, ux, uy, estimate, tolerance):
+    """Nearest outline edge within ``tolerance`` of each ray's estimated face distance.
+
+    Each edge is tested only against the rays whose directions fall within the angle it spans from the eye (rays
+    sorted by angle, two binary searches per edge); an edge spanning more than a half turn crosses the direction
+    straight behind and is never in view.
+
+    Args:
+        segments: (S, 2, 2) world edges; ex, ey: the eye; ux, uy: (R,) unit ray directions;
+        estimate, tolerance: (R,) metres.
+
+    Returns:
+        distances (R,) (the estimate where no edge qualifies), normals (R, 2) facing the eye (straight back where
+        none) and the met edge's index (-1: none). On exact ties the later edge wins.
+    """
+    num_rays = len(ux)
+    best = np.full(num_rays, np.inf)
+    normal = np.empty((num_rays, 2))
+    segment = np.full(num_rays, -1, np.int64)
+    for r in range(num_rays):
+        normal[r, 0] = -ux[r]
+        normal[r, 1] = -uy[r]
+    if num_rays == 0:
+        return estimate.copy(), normal, segment
+    reference = math.atan2(uy.mean(), ux.mean())
+    rays = np.empty(num_rays)
+    for r in range(num_rays):
+        rays[r] = _wrapped_angle(uy[r], ux[r], reference)
+    order = np.argsort(rays)
+    rays_sorted = rays[order]
+    for s in range(len(segments)):
+        ax, ay = segments[s, 0, 0] - ex, segments[s, 0, 1] - ey
+        bx, by = segments[s, 1, 0] - ex, segments[s, 1, 1] - ey
+        angle_a, angle_b = _wrapped_angle(ay, ax, reference), _wrapped_angle(by, bx, reference)
+        lo, hi = min(angle_a, angle_b), max(angle_a, angle_b)
+        if hi - lo > math.pi:
+            continue
+        dx, dy = bx - ax, by - ay
+        length = math.hypot(dx, dy)
+        for j in range(np.searchsorted(rays_sorted, lo - 1e-9), np.searchsorted(rays_sorted, hi + 1e-9, "right")):
+            r = order[j]
+            px, py = ux[r], uy[r]
+            denom = px * dy - py * dx
+            if abs(denom) <= 1e-12:
+                continue
+            t = (ax * dy - ay * dx) / denom
+            if abs(t - estimate[r]) > tolerance[r] or t > best[r]:
+                continue
+            best[r] = t
+            nx, ny = -dy / length, dx / length
+            if nx * px + ny * py > 0:
+                nx, ny = -nx, -ny
+            normal[r, 0], normal[r, 1] = nx, ny
+            segment[r] = s
+    distances = np.where(np.isfinite(best), best, estimate)
+    return distances, normal, segment
