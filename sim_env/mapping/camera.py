@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pybullet as p
 
+from sim_env.mapping.cells import highest_per_cell
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
 from sim_env.robots.spec import BACKPACK_OFFSET, HEIGHT, TOP_LENGTH
 
@@ -97,30 +98,33 @@ class Capture:
         """
         i, j = grid.world_to_pixel(self.points[:, :2])
         cells = i * grid.shape[1] + j
-        # One sort by (cell, height): the fraction orders points within a cell, the last one per cell is the
-        # highest (several times faster than sorting by height and then finding unique cells).
-        z = self.points[:, 2]
-        span = float(z.max() - z.min()) if len(z) else 0.0
-        order = np.argsort(cells + (z - (z.min() if len(z) else 0.0)) * (0.999 / (span + 1e-12)))
-        ordered = cells[order]
-        last = order[np.flatnonzero(np.diff(ordered, append=-1) != 0)]
+        last = highest_per_cell(cells, np.ascontiguousarray(self.points[:, 2]), grid.shape[0] * grid.shape[1])
         return [(cells[last], self.values[last], self.obstacle[last])]
 
 
 @dataclass
 class LayeredCapture:
     """A capture already split by class, lowest surfaces first: each layer has one value, so overlapping cells
-    need no sorting (the highest layer seen in a cell is written last and wins)."""
+    need no sorting (the highest layer seen in a cell is written last and wins).
 
-    layers_xy: list[tuple[np.ndarray, float, bool]]  # (points (n, 2), value, is obstacle)
+    The layers' points are stored back to back so a capture converts to cells with one call.
+    """
+
+    points: np.ndarray  # (N, 2) world xy, grouped by layer, lowest layer first
+    bounds: np.ndarray  # (L + 1,) where each layer's points start (and the last one ends)
+    values: np.ndarray  # (L,) the class value of each layer
+    obstacle: np.ndarray  # (L,) whether each layer is obstacle evidence
 
     def layers(self, grid) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        if not len(self.points):
+            return []
+        i, j = grid.world_to_pixel(self.points)
+        cells = i * grid.shape[1] + j
         out = []
-        for xy, value, obstacle in self.layers_xy:
-            if len(xy):
-                i, j = grid.world_to_pixel(xy)
-                cells = i * grid.shape[1] + j
-                out.append((cells, np.full(len(cells), value, np.float32), np.full(len(cells), obstacle)))
+        for k, (start, stop) in enumerate(zip(self.bounds[:-1].tolist(), self.bounds[1:].tolist(), strict=True)):
+            if stop > start:
+                n = stop - start
+                out.append((cells[start:stop], np.full(n, self.values[k], np.float32), np.full(n, self.obstacle[k])))
         return out
 
 

@@ -49,6 +49,14 @@ CODE_HEIGHT = np.array([0.0, 0.0, BASE_HEIGHT, OBJECT_SIZE, HEIGHT + 1e-4, CARRY
 CODE_VALUE = np.array([FLOOR, RECEPTACLE, UNKNOWN, OBJECT, UNKNOWN, OBJECT, OBSTACLE], np.float32)
 CODE_IS_OBSTACLE = np.array([False, False, False, False, False, False, True])
 CODES_BY_HEIGHT = [int(k) for k in np.argsort(CODE_HEIGHT, kind="stable")]
+# The layers a capture writes, lowest first: the codes by height, with the far-plane points (unknown) rising above
+# the floor and the receptacle but below everything else.
+_LAYER_CODES = [*CODES_BY_HEIGHT[: CODES_BY_HEIGHT.index(CODE_RECEPTACLE) + 1], None,
+                *CODES_BY_HEIGHT[CODES_BY_HEIGHT.index(CODE_RECEPTACLE) + 1 :]]  # fmt: skip
+FAR_LAYER = _LAYER_CODES.index(None)
+LAYER_OF_CODE = np.array([_LAYER_CODES.index(code) for code in range(len(CODE_HEIGHT))], np.int8)
+LAYER_VALUES = np.array([UNKNOWN if c is None else CODE_VALUE[c] for c in _LAYER_CODES], np.float32)
+LAYER_IS_OBSTACLE = np.array([c is not None and bool(CODE_IS_OBSTACLE[c]) for c in _LAYER_CODES])
 CODE_HEIGHT_32 = CODE_HEIGHT.astype(np.float32)
 AZIMUTH_SAMPLES = 384  # 0.32 degrees: under 7 mm apart at the far plane, less than a map cell
 RANGE_STEP_PX = 0.5
@@ -366,11 +374,9 @@ class RaycastCamera:
         open_far = felev > reach[fk, fm]
         far_x = ex + fpts[open_far, 0] * c - fpts[open_far, 1] * s
         far_y = ey + fpts[open_far, 0] * s + fpts[open_far, 1] * c
-        layers = []
-        for code in CODES_BY_HEIGHT:
-            here, there = seen_codes == code, face_codes == code
-            xy = np.concatenate([np.stack([px[here], py[here]], 1), np.stack([fx[there], fy[there]], 1)])
-            layers.append((xy, float(CODE_VALUE[code]), bool(CODE_IS_OBSTACLE[code])))
-            if code == CODE_RECEPTACLE:  # the far-plane points rise above the floor, below everything else
-                layers.append((np.stack([far_x, far_y], 1), UNKNOWN, False))
-        return LayeredCapture(layers)
+        points = np.concatenate([np.stack([px, py], 1), np.stack([fx, fy], 1), np.stack([far_x, far_y], 1)])
+        layer = np.concatenate([LAYER_OF_CODE[seen_codes], LAYER_OF_CODE[face_codes],
+                                np.full(len(far_x), FAR_LAYER, np.int8)])  # fmt: skip
+        order = np.argsort(layer, kind="stable")  # keeps each layer's points in their order
+        bounds = np.concatenate([[0], np.cumsum(np.bincount(layer, minlength=len(LAYER_VALUES)))])
+        return LayeredCapture(points[order], bounds, LAYER_VALUES, LAYER_IS_OBSTACLE)

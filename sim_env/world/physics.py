@@ -61,12 +61,26 @@ class World:
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=color, physicsClientId=cid)
         return p.createMultiBody(mass, col, vis, center, yaw_quaternion(yaw), physicsClientId=cid)
 
+    def _floor(self, half: tuple[float, float, float]) -> int:
+        """The floor: a deep box for contacts, drawn as its top face only.
+
+        Cameras only ever see the top face, but TinyRenderer rasterises every triangle it is given; the box's
+        other ten cost about 2 ms of a 16 ms render and never change a depth or segmentation pixel.
+        """
+        cid = self.client
+        hx, hy, hz = half
+        top = [(-hx, -hy, hz), (hx, -hy, hz), (hx, hy, hz), (-hx, hy, hz)]  # counter-clockwise seen from above
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        vis = p.createVisualShape(p.GEOM_MESH, vertices=top, indices=[0, 1, 2, 0, 2, 3], rgbaColor=FLOOR_COLOR,
+                                  physicsClientId=cid)  # fmt: skip
+        return p.createMultiBody(0, col, vis, (0.0, 0.0, -hz), physicsClientId=cid)
+
     def build_room(self, layout: LayoutGeometry) -> None:
         """Floor, walls, dividers, rounded corners and the (visual-only) receptacle."""
         cid = self.client
         length, width = layout.room_length, layout.room_width
         floor_half = ((length + 2 * WALL_THICKNESS) / 2, (width + 2 * WALL_THICKNESS) / 2, 5.0)
-        self.floor_id = self._box((0.0, 0.0, -5.0), floor_half, FLOOR_COLOR)
+        self.floor_id = self._floor(floor_half)
         for box in (*layout.walls(), *layout.dividers):
             half = (box.size[0] / 2, box.size[1] / 2, WALL_HEIGHT / 2)
             self.obstacle_ids.add(self._box((*box.center, WALL_HEIGHT / 2), half, OBSTACLE_COLOR))
