@@ -216,7 +216,7 @@ class PathPlanner:
         width = cols.stop - cols.start
         node = (source[0] - rows.start) * width + (source[1] - cols.start)
         # Only the room region can be free; searching it alone is much cheaper than the padded grid.
-        dist, predecessors = dijkstra(self._graph(), directed=False, indices=node, return_predecessors=True)
+        dist, predecessors = dijkstra(self._graph(), directed=True, indices=node, return_predecessors=True)
         distances = np.full(self.grid.shape, np.inf, dtype=np.float32)
         distances[self._region] = dist.reshape(rows.stop - rows.start, width) / self.grid.pixels_per_metre
         distances.setflags(write=False)
@@ -226,21 +226,29 @@ class PathPlanner:
         return distances, predecessors
 
 
-def grid_graph(free: np.ndarray) -> csr_matrix:
-    """Sparse 8-connected graph over the True cells of ``free`` (one edge per neighbour pair, use undirected).
+# The 8 neighbours in increasing flat-index order (so each CSR row comes out sorted): (di, dj, length).
+_NEIGHBOURS = ((-1, -1, math.sqrt(2)), (-1, 0, 1.0), (-1, 1, math.sqrt(2)), (0, -1, 1.0),
+               (0, 1, 1.0), (1, -1, math.sqrt(2)), (1, 0, 1.0), (1, 1, math.sqrt(2)))  # fmt: skip
 
+
+def grid_graph(free: np.ndarray) -> csr_matrix:
+    """Sparse symmetric 8-connected graph over the True cells of ``free`` (edge lengths 1 and sqrt 2 px).
+
+    Both directions of every edge are stored, so searches run as directed ones (an undirected search would
+    transpose the graph on every call); the CSR arrays are built directly, rows already sorted.
     There is no corner-cutting check: a diagonal step needs only its two end cells free (as in the reference).
     """
     height, width = free.shape
-    index = np.arange(height * width).reshape(height, width)
-    heads, tails, lengths = [], [], []
-    for di, dj, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2))):
-        j0, j1 = (0, width - dj) if dj >= 0 else (-dj, width)
-        here = (slice(0, height - di), slice(j0, j1))
-        there = (slice(di, height), slice(j0 + dj, j1 + dj))
-        both = free[here] & free[there]
-        heads.append(index[here][both])
-        tails.append(index[there][both])
-        lengths.append(np.full(int(both.sum()), length))
+    padded = np.zeros((height + 2, width + 2), bool)
+    padded[1:-1, 1:-1] = free
+    # (cells, 8): whether each neighbour edge exists; an edge needs both of its cells free.
+    exists = np.stack([padded[1 + di : 1 + di + height, 1 + dj : 1 + dj + width] for di, dj, _ in _NEIGHBOURS], -1)
+    exists &= free[..., None]
+    exists = exists.reshape(-1, len(_NEIGHBOURS))
+    offsets = np.array([di * width + dj for di, dj, _ in _NEIGHBOURS])
+    lengths = np.array([length for _, _, length in _NEIGHBOURS])
+    rows, which = np.nonzero(exists)
+    indptr = np.zeros(height * width + 1, np.int32)
+    np.cumsum(exists.sum(axis=1), out=indptr[1:])
     n = height * width
-    return csr_matrix((np.concatenate(lengths), (np.concatenate(heads), np.concatenate(tails))), shape=(n, n))
+    return csr_matrix((lengths[which], (rows + offsets[which]).astype(np.int32), indptr), shape=(n, n))

@@ -90,29 +90,6 @@ def exact_faces(segments: np.ndarray, ex: float, ey: float, ux: np.ndarray, uy: 
                                 np.asarray(uy, np.float64), estimate, tolerance)  # fmt: skip
 
 
-def fill_grazing_faces(fx: np.ndarray, fy: np.ndarray, codes: np.ndarray, azimuth_bin: np.ndarray,
-                       segment: np.ndarray, spacing: float = GRAZING_SPACING):  # fmt: skip
-    """Add face points between neighbouring azimuths that meet the same edge far apart.
-
-    A camera sees a face it looks along at a grazing angle with hundreds of pixels, but neighbouring azimuth
-    samples meet it centimetres apart; the points in between keep the face continuous in the map.
-    """
-    order = np.lexsort((azimuth_bin, segment))
-    x, y, k, seg = fx[order], fy[order], azimuth_bin[order], segment[order]
-    pair = (seg[1:] == seg[:-1]) & (seg[1:] >= 0) & (k[1:] - k[:-1] == 1)
-    gap = np.hypot(x[1:] - x[:-1], y[1:] - y[:-1])
-    pair &= (gap > spacing) & (gap < GRAZING_MAX_GAP)
-    if not pair.any():
-        return fx, fy, codes
-    first = np.flatnonzero(pair)
-    count = np.ceil(gap[first] / spacing).astype(int) - 1
-    start = np.repeat(first, count)
-    step = (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + 1) / np.repeat(count + 1, count)
-    nx = x[start] + (x[start + 1] - x[start]) * step
-    ny = y[start] + (y[start + 1] - y[start]) * step
-    return np.concatenate([fx, nx]), np.concatenate([fy, ny]), np.concatenate([codes, codes[order][start]])
-
-
 @lru_cache(maxsize=64)
 def _local_profile(spec: RobotSpec, carrying: bool) -> tuple[np.ndarray, tuple[tuple[int, int, int], ...]]:
     """A robot's camera-visible outline in its own frame: all parts' vertices (P, 2) and (start, stop, code) each."""
@@ -351,7 +328,7 @@ class RaycastCamera:
         # than the one before it is a front face; its rays land on the face, so the sweep bisects the face to a
         # fraction of a millimetre and the point goes just in front of it, where the rendered camera puts it too
         # (a face on a cell border then marks the cell in front, as in the reference).
-        reach, k_seen, m_seen, seen_codes, seen_heights, rises, face = viewshed.sweep(
+        reach, k_seen, m_seen, seen_codes, _, rises, face = viewshed.sweep(
             scene_map, polar["along"], polar["left"], polar["elevation"], CODE_HEIGHT_32, CODE_HEIGHT,
             polar["low"], polar["high"], polar["far_ceiling"], polar["min_height"], polar["ranges"], polar["steps"],
             np.float32(c * ppm), np.float32(s * ppm), ppm,
@@ -359,24 +336,15 @@ class RaycastCamera:
             float(ex), float(ey), az_x, az_y, FACE_BISECTIONS, CODE_OBSTACLE,
         )  # fmt: skip
         self._restore(sim, boxes)
-        ranges = polar["ranges"][m_seen]
-        unit_x, unit_y = az_x[k_seen], az_y[k_seen]
-        face, normal, segment = exact_faces(self._segments(sim, squares, profiles), ex, ey, unit_x[rises],
-                                            unit_y[rises], face[rises], polar["steps"][m_seen[rises]])  # fmt: skip
+        m_rises = m_seen[rises]
+        k_rises = k_seen[rises]
+        face, normal, segment = exact_faces(self._segments(sim, squares, profiles), ex, ey, az_x[k_rises],
+                                            az_y[k_rises], face[rises], polar["steps"][m_rises])  # fmt: skip
         # Face points scatter about the face plane, so both the face's cell and the one in front get them.
-        px, py = ex + unit_x * ranges, ey + unit_y * ranges
-        fx = ex + unit_x[rises] * face + normal[:, 0] * FACE_OFFSET
-        fy = ey + unit_y[rises] * face + normal[:, 1] * FACE_OFFSET
-        face_codes = seen_codes[rises]
-        fx, fy, face_codes = fill_grazing_faces(fx, fy, face_codes, k_seen[rises], segment)
-        # Rays that pass everything within the far plane are written as unknown at their 1 m point.
-        fpts, fz, fk, fm, felev = polar["far"]
-        open_far = felev > reach[fk, fm]
-        far_x = ex + fpts[open_far, 0] * c - fpts[open_far, 1] * s
-        far_y = ey + fpts[open_far, 0] * s + fpts[open_far, 1] * c
-        points = np.concatenate([np.stack([px, py], 1), np.stack([fx, fy], 1), np.stack([far_x, far_y], 1)])
-        layer = np.concatenate([LAYER_OF_CODE[seen_codes], LAYER_OF_CODE[face_codes],
-                                np.full(len(far_x), FAR_LAYER, np.int8)])  # fmt: skip
-        order = np.argsort(layer, kind="stable")  # keeps each layer's points in their order
-        bounds = np.concatenate([[0], np.cumsum(np.bincount(layer, minlength=len(LAYER_VALUES)))])
-        return LayeredCapture(points[order], bounds, LAYER_VALUES, LAYER_IS_OBSTACLE)
+        fpts, _, fk, fm, felev = polar["far"]
+        points, bounds = viewshed.assemble_points(
+            float(ex), float(ey), c, s, az_x, az_y, polar["ranges"], k_seen, m_seen, LAYER_OF_CODE[seen_codes],
+            rises, face, normal, segment, FACE_OFFSET, GRAZING_SPACING, GRAZING_MAX_GAP,
+            fpts, fk, fm, felev, reach, FAR_LAYER, len(LAYER_VALUES),
+        )  # fmt: skip
+        return LayeredCapture(points, bounds, LAYER_VALUES, LAYER_IS_OBSTACLE)

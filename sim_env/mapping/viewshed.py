@@ -168,3 +168,106 @@ def exact_faces(segments, ex, ey, ux, uy, estimate, tolerance):
             segment[r] = s
     distances = np.where(np.isfinite(best), best, estimate)
     return distances, normal, segment
+
+
+@njit(cache=True, nogil=True)
+def assemble_points(ex, ey, cos_h, sin_h, az_x, az_y, ranges, k_seen, m_seen, seen_layer, rises, face, normal,
+                    segment, face_offset, spacing, max_gap, far_points, far_bin, far_range, far_elevation, reach,
+                    far_layer, num_layers):  # fmt: skip
+    """The capture's points grouped by layer (lowest first, each layer in the order below), and the layer bounds.
+
+    In order: every seen sample at its range; every front face just in front of its exact face; points between
+    neighbouring azimuths that meet the same edge far apart (a camera looking along a face at a grazing angle
+    sees it with hundreds of pixels, but neighbouring azimuths meet it centimetres apart); the far-plane points
+    of rays that pass everything nearer (written as unknown).
+
+    Args:
+        ex, ey: the eye's ground point; cos_h, sin_h: the heading; az_x, az_y: (A,) float32 ray directions.
+        ranges: (M,) sample ranges; k_seen, m_seen, seen_layer: (N,) the seen samples' bins and layers.
+        rises: (N,) front faces; face, normal, segment: (R,) refined face ranges, face normals and edges (-1:
+            none) of the rises in order. face_offset, spacing, max_gap: metres.
+        far_points: (F, 2) float32 far-plane points in the heading frame with their azimuth and range bins and
+            elevations; reach: (A, M) the sweep's running maximum elevation; far_layer: their layer.
+    """
+    num_seen = len(k_seen)
+    num_faces = len(face)
+    # Face points, then the grazing fill between consecutive azimuths on the same edge (sorted by edge, azimuth).
+    face_x = np.empty(num_faces)
+    face_y = np.empty(num_faces)
+    face_k = np.empty(num_faces, np.int64)
+    face_layer = np.empty(num_faces, np.int64)
+    r = 0
+    for n in range(num_seen):
+        if rises[n]:
+            k = k_seen[n]
+            ux, uy = np.float64(az_x[k]), np.float64(az_y[k])
+            face_x[r] = ex + ux * face[r] + normal[r, 0] * face_offset
+            face_y[r] = ey + uy * face[r] + normal[r, 1] * face_offset
+            face_k[r] = k
+            face_layer[r] = seen_layer[n]
+            r += 1
+    order = np.argsort((segment + 1) * (len(az_x) + 1) + face_k, kind="mergesort")
+    extra = 0
+    for q in range(num_faces - 1):
+        a, b = order[q], order[q + 1]
+        if segment[a] == segment[b] and segment[b] >= 0 and face_k[b] - face_k[a] == 1:
+            gap = math.hypot(face_x[b] - face_x[a], face_y[b] - face_y[a])
+            if spacing < gap < max_gap:
+                extra += math.ceil(gap / spacing) - 1
+    fill_x = np.empty(extra)
+    fill_y = np.empty(extra)
+    fill_layer = np.empty(extra, np.int64)
+    e = 0
+    for q in range(num_faces - 1):
+        a, b = order[q], order[q + 1]
+        if segment[a] == segment[b] and segment[b] >= 0 and face_k[b] - face_k[a] == 1:
+            gap = math.hypot(face_x[b] - face_x[a], face_y[b] - face_y[a])
+            if spacing < gap < max_gap:
+                count = math.ceil(gap / spacing) - 1
+                for t in range(count):
+                    step = (t + 1) / (count + 1)
+                    fill_x[e] = face_x[a] + (face_x[b] - face_x[a]) * step
+                    fill_y[e] = face_y[a] + (face_y[b] - face_y[a]) * step
+                    fill_layer[e] = face_layer[a]
+                    e += 1
+    num_far = 0
+    for f in range(len(far_bin)):
+        if far_elevation[f] > reach[far_bin[f], far_range[f]]:
+            num_far += 1
+    # Counting sort by layer keeps each layer's points in the order above.
+    counts = np.zeros(num_layers + 1, np.int64)
+    for n in range(num_seen):
+        counts[seen_layer[n] + 1] += 1
+    for r in range(num_faces):
+        counts[face_layer[r] + 1] += 1
+    for e in range(extra):
+        counts[fill_layer[e] + 1] += 1
+    counts[far_layer + 1] += num_far
+    bounds = np.cumsum(counts)
+    cursor = bounds[:-1].copy()
+    points = np.empty((bounds[-1], 2))
+    for n in range(num_seen):
+        u = ranges[m_seen[n]]
+        k = k_seen[n]
+        slot = cursor[seen_layer[n]]
+        points[slot, 0] = ex + np.float64(az_x[k]) * u
+        points[slot, 1] = ey + np.float64(az_y[k]) * u
+        cursor[seen_layer[n]] += 1
+    for r in range(num_faces):
+        slot = cursor[face_layer[r]]
+        points[slot, 0], points[slot, 1] = face_x[r], face_y[r]
+        cursor[face_layer[r]] += 1
+    for e in range(extra):
+        slot = cursor[fill_layer[e]]
+        points[slot, 0], points[slot, 1] = fill_x[e], fill_y[e]
+        cursor[fill_layer[e]] += 1
+    # Far-plane points in float32, as the heading-frame table is.
+    ex32, ey32, c32, s32 = np.float32(ex), np.float32(ey), np.float32(cos_h), np.float32(sin_h)
+    for f in range(len(far_bin)):
+        if far_elevation[f] > reach[far_bin[f], far_range[f]]:
+            slot = cursor[far_layer]
+            a, b = far_points[f, 0], far_points[f, 1]
+            points[slot, 0] = ex32 + a * c32 - b * s32
+            points[slot, 1] = ey32 + a * s32 + b * c32
+            cursor[far_layer] += 1
+    return points, bounds
