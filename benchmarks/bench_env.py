@@ -2,14 +2,15 @@
 
 For each configuration the env runs seeded uniformly random actions for about ``--seconds`` of wall time per pass
 (``--repeats`` passes, the best one reported), resetting episodes as they end, and measures decisions and physics
-ticks per second, the share of wall time inside ``pybullet.stepSimulation``, the reset time and the memory. The
-reference figures are DESIGN.md section 4; those rows used intention maps and partial (camera) observations, while
-only the ``base`` variant with ground-truth observations exists today, so the ratio compares unlike workloads.
+ticks per second, the share of wall time inside ``pybullet.stepSimulation``, where the rest goes (camera captures,
+map updates, observations, shortest paths), the reset time and the memory. The reference figures are DESIGN.md
+section 4, measured with intention maps and rendered partial observations; each configuration runs with the
+observation modes asked for (``ground_truth``, ``raycast``: the default camera, ``render``: PyBullet rendering).
 
-    python -m benchmarks.bench_env [--seconds S] [--configs NAME ...] [--output PATH] [--repeats K]
+    python -m benchmarks.bench_env [--seconds S] [--configs NAME ...] [--observations MODE ...] [--output PATH]
 
-Issue 2's goal is checked and printed, never enforced: with ground-truth observations the time outside physics must be
-under a third of the total on every 4-robot configuration.
+The goals (GOALS) are checked and printed, never enforced: ground truth spends under a third of its time outside
+physics; the raycast camera reaches 3x the reference with at most 40 % outside physics; rendering reaches 1.5x.
 """
 
 from __future__ import annotations
@@ -139,6 +140,58 @@ class PhysicsTimer:
             physics.p.stepSimulation = original
 
 
+SECTIONS = ("camera", "map_update", "observation", "paths")
+"""Where the time outside physics goes: camera captures (rendered or raycast), writing them into the agents' maps,
+building the deciding agent's observation (its shortest-path images included), and the shortest-path searches
+outside observations (robot paths, partial rewards). The rest is controllers, contacts and bookkeeping."""
+
+
+@dataclass
+class SectionTimer:
+    """Wall time inside the env's main stages (:data:`SECTIONS`) while :meth:`installed` is active.
+
+    A stage called from inside another timed stage counts toward the outer one, so the shares add up.
+    """
+
+    seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(SECTIONS, 0.0))
+
+    @contextmanager
+    def installed(self, env: sim_env.SpatialIntentionParallelEnv) -> Iterator[SectionTimer]:
+        from sim_env.mapping.agent_map import CameraMap
+        from sim_env.mapping.observation import Observer
+        from sim_env.mapping.planning import PathPlanner
+
+        targets = [(CameraMap, "integrate", "map_update"), (type(env.observer), "observe", "observation"),
+                   (PathPlanner, "_search", "paths")]  # fmt: skip
+        if env.sim.camera is not None:
+            targets.append((type(env.sim.camera), "capture", "camera"))
+        assert issubclass(type(env.observer), Observer)
+        clock = time.perf_counter
+        active: list[str] = []
+        originals = []
+        for owner, name, label in targets:
+            original = owner.__dict__[name]
+            originals.append((owner, name, original))
+
+            def timed(*args: Any, _original=original, _label=label, **kwargs: Any) -> Any:
+                if active:  # nested in another timed stage: counted there
+                    return _original(*args, **kwargs)
+                active.append(_label)
+                start = clock()
+                try:
+                    return _original(*args, **kwargs)
+                finally:
+                    self.seconds[_label] += clock() - start
+                    active.pop()
+
+            setattr(owner, name, timed)
+        try:
+            yield self
+        finally:
+            for owner, name, original in originals:
+                setattr(owner, name, original)
+
+
 @dataclass(frozen=True)
 class MemorySnapshot:
     """The process's memory now (VmRSS), its peak (VmHWM) and ``ru_maxrss``, in MiB."""
@@ -184,6 +237,19 @@ class PassStats:
     episodes_ended: int = 0
     reset_s: float = 0.0
     """Wall time of the resets done inside the pass (episode ends)."""
+    reset_physics_s: float = 0.0
+    """The part of ``reset_s`` inside ``stepSimulation`` (settling), already in ``physics_s``."""
+    section_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(SECTIONS, 0.0))
+    """Wall time inside each of :data:`SECTIONS` (in-run resets excluded)."""
+
+    def time_shares(self) -> dict[str, float]:
+        """Shares of the wall time: physics, each section, in-run resets and the rest."""
+        if not self.wall_s:
+            return {}
+        shares = {"physics": self.physics_share, **{k: v / self.wall_s for k, v in self.section_s.items()}}
+        shares["resets"] = (self.reset_s - self.reset_physics_s) / self.wall_s
+        shares["rest"] = max(0.0, 1.0 - sum(shares.values()))
+        return shares
 
     @property
     def decisions_per_s(self) -> float:
@@ -235,9 +301,10 @@ def run_pass(env: sim_env.SpatialIntentionParallelEnv, rng: np.random.Generator,
     """Step random actions for ``seconds`` of wall time (or ``max_decisions`` steps), resetting as episodes end."""
     stats = PassStats()
     timer = PhysicsTimer()
+    sections = SectionTimer()
     clock = time.perf_counter
     _, infos = env.reset(seed=seed)
-    with timer.installed():
+    with timer.installed(), sections.installed(env):
         start = clock()
         deadline = start + seconds
         prev_ticks = 0
@@ -250,10 +317,14 @@ def run_pass(env: sim_env.SpatialIntentionParallelEnv, rng: np.random.Generator,
             if not env.agents:
                 stats.episodes_ended += 1
                 reset_start = clock()
+                before, physics_before = dict(sections.seconds), timer.seconds
                 _, infos = env.reset()
                 stats.reset_s += clock() - reset_start
+                stats.reset_physics_s += timer.seconds - physics_before
+                sections.seconds.update(before)  # a reset's captures belong to the reset
                 prev_ticks = 0
         stats.wall_s = clock() - start
+    stats.section_s = dict(sections.seconds)
     stats.physics_s, stats.physics_calls = timer.seconds, timer.calls
     return stats
 
@@ -306,6 +377,8 @@ class ConfigResult:
     """``ground_truth``, ``raycast`` or ``render``."""
     meets_outside_physics_goal: bool | None
     """The mode's goal (GOALS: outside-physics share and/or ratio to the reference); None unless four robots."""
+    time_shares: dict[str, float] = field(default_factory=dict)
+    """Of the best pass's wall time: physics, :data:`SECTIONS`, in-run resets and the rest."""
     passes: list[dict[str, float]] = field(default_factory=list)
 
 
@@ -361,6 +434,7 @@ def benchmark_config(config: BenchConfig, seconds: float, repeats: int = 1, seed
         meets_outside_physics_goal=_meets(GOALS[observations], outside, best.decisions_per_s / ref.decisions_per_s)
         if num_robots == GOAL_TEAM_SIZE
         else None,
+        time_shares=best.time_shares(),
         passes=[s.summary() for s in passes],
     )
 
@@ -404,6 +478,24 @@ TABLE_COLUMNS: tuple[tuple[str, Callable[[ConfigResult], str]], ...] = (
     ("ratio", lambda r: f"{r.ratio_to_reference:.2f}"),
     ("goal met", _goal_text),
 )
+
+
+PROFILE_COLUMNS = ("physics", *SECTIONS, "resets", "rest")
+
+
+def format_profile(results: Sequence[ConfigResult]) -> str:
+    """Where the wall time goes, per configuration and observation mode, in percent."""
+    headers = ["config", "observations", *(f"{name} %" for name in PROFILE_COLUMNS)]
+    rows = [[r.config, r.observations, *(f"{100 * r.time_shares.get(n, 0.0):.1f}" for n in PROFILE_COLUMNS)]
+            for r in results]  # fmt: skip
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(headers)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        )
+
+    return "\n".join([line(headers), line(["-" * w for w in widths]), *(line(row) for row in rows)])
 
 
 def format_table(results: Sequence[ConfigResult]) -> str:
@@ -486,6 +578,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(progress_line(index, len(runs), result), flush=True)
     print()
     print(format_table(results))
+    print("\nwhere the time goes (share of wall time; camera = captures, map_update = writing them into the maps,")
+    print("observation = the deciding agent's observation with its path images, paths = other shortest-path searches)")
+    print(format_profile(results))
     settings = {"seconds": args.seconds, "repeats": args.repeats, "seed": args.seed,
                 "max_decisions": args.max_decisions, "configs": list(args.configs),
                 "observations": list(args.observations)}  # fmt: skip

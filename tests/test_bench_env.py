@@ -93,3 +93,20 @@ def test_command_writes_json(tmp_path):
     assert row["observations"] == "ground_truth"
     assert row["config"] == CONFIG.name and row["decisions"] == 10
     assert set(RESULT_KEYS) <= set(row)
+
+
+def test_time_profile_covers_the_camera_stages_adds_up_and_restores_the_methods():
+    from sim_env.mapping.agent_map import CameraMap
+    from sim_env.mapping.observation import Observer
+    from sim_env.mapping.planning import PathPlanner
+    from sim_env.mapping.raycast import RaycastCamera
+
+    originals = [CameraMap.integrate, Observer.observe, PathPlanner._search, RaycastCamera.capture]
+    result = bench_env.benchmark_config(bench_env.CONFIGS["lifting_4-small_empty"], seconds=60.0, reset_samples=1,
+                                        max_decisions=15, observations="raycast")  # fmt: skip
+    shares = result.time_shares
+    assert set(shares) == {"physics", *bench_env.SECTIONS, "resets", "rest"}
+    assert shares["camera"] > 0 and shares["map_update"] > 0 and shares["observation"] > 0
+    assert abs(sum(shares.values()) - 1.0) < 1e-6 and min(shares.values()) >= 0
+    assert [CameraMap.integrate, Observer.observe, PathPlanner._search, RaycastCamera.capture] == originals
+    assert "camera %" in bench_env.format_profile([result])
