@@ -144,12 +144,14 @@ class PathPlanner:
 
     def snap_many(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`snap`: (i, j) index arrays of the nearest free cells of points (..., 2)."""
+        i, j = self.grid.world_to_pixel(xy)
         if self._nearest is None:
+            if np.all(self._free[i, j]):  # a free cell is its own nearest: no transform needed (the usual case)
+                return i, j
             if not self._free.any():
                 raise NoFreeSpaceError("the configuration space has no free cell")
             # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
             self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
-        i, j = self.grid.world_to_pixel(xy)
         return self._nearest[0, i, j], self._nearest[1, i, j]
 
     def distances_to(self, source_xy: XY, points: np.ndarray) -> np.ndarray:
