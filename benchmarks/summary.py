@@ -1,6 +1,6 @@
 """All throughput benchmarks in one place: run the env and learner benchmarks, write one summary.
 
-    python -m benchmarks.summary [--seconds 15] [--skip-run]      # nox -s bench
+    python -m benchmarks.summary [--seconds 15] [--repeats 1] [--skip-run]      # nox -s bench
 
 Runs ``benchmarks.bench_env`` (default camera and rendered camera, the five paper configurations) and
 ``benchmarks.bench_learner``, then writes ``benchmarks/results/summary.json`` and ``summary.md``: every figure next
@@ -47,8 +47,10 @@ def summarize(env: dict, learner: dict) -> dict:
         rows.append({"what": f"training decisions per second, {t['workers']} env worker(s), fast network",
                      "value": t["decisions_per_s"], "unit": "decisions/s", "reference": None, "ratio": None,
                      "goal": None})  # fmt: skip
+    profile = [{"what": f"{r['config']} ({r['observations']})", **r["time_shares"]}
+               for r in env["results"] if r.get("time_shares")]  # fmt: skip
     return {"env_timestamp": env["timestamp"], "learner_timestamp": learner["timestamp"], "machine": env["machine"],
-            "rows": rows}  # fmt: skip
+            "rows": rows, "time_profile": profile}  # fmt: skip
 
 
 def to_markdown(summary: dict) -> str:
@@ -62,6 +64,14 @@ def to_markdown(summary: dict) -> str:
         cells = [r["what"], fmt(r["value"]), r["unit"], fmt(r["reference"]), fmt(r["ratio"]), fmt(r.get("goal")),
                  fmt(r.get("outside_physics")), fmt(r.get("peak_mib"), 0)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
+    if summary.get("time_profile"):
+        columns = bench_env.PROFILE_COLUMNS
+        lines += ["", "Where the env's wall time goes, in percent (camera: captures; map_update: writing them into the "
+                  "agents' maps; observation: the deciding agent's observation, its shortest-path images included; "
+                  "paths: other shortest-path searches; rest: controllers, contacts, bookkeeping):", "",
+                  "| configuration | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]  # fmt: skip
+        for p in summary["time_profile"]:
+            lines.append(f"| {p['what']} | " + " | ".join(f"{100 * p.get(c, 0.0):.1f}" for c in columns) + " |")
     lines += ["", "Env ratios: decisions per second against the reference implementation's figures on the same kind of "
               "machine (DESIGN.md section 4); replay memory against the reference's float32 arrays (1.5 GB at C = 4, "
               "scaled to C); the paper network's reference is about 10 s per update on two CPU cores."]  # fmt: skip
@@ -71,11 +81,13 @@ def to_markdown(summary: dict) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.summary", description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=15.0, help="env benchmark seconds per configuration")
+    parser.add_argument("--repeats", type=int, default=1, help="env benchmark passes per configuration (best kept)")
     parser.add_argument("--skip-run", action="store_true", help="only rebuild the summary from existing results")
     args = parser.parse_args(argv)
     env_path, learner_path = RESULTS / "bench_env.json", RESULTS / "bench_learner.json"
     if not args.skip_run:
-        bench_env.main(["--seconds", str(args.seconds), "--observations", "raycast", "render"])
+        bench_env.main(["--seconds", str(args.seconds), "--repeats", str(args.repeats), "--observations", "raycast",
+                        "render"])  # fmt: skip
         bench_learner.main([])
     summary = summarize(json.loads(env_path.read_text()), json.loads(learner_path.read_text()))
     (RESULTS / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -10,7 +10,9 @@ def test_summary_puts_every_figure_beside_its_reference_or_goal():
     env = {"timestamp": "t0", "machine": {"cpu_count": 2}, "goals": goals,
            "results": [{"config": "lifting_4-small_empty", "observations": "raycast", "decisions_per_s": 63.0,
                         "reference_decisions_per_s": 21.0, "ratio_to_reference": 3.0, "outside_physics_share": 0.5,
-                        "hwm_mib": 190.0}]}  # fmt: skip
+                        "hwm_mib": 190.0, "time_shares": {"physics": 0.5, "camera": 0.2, "map_update": 0.05,
+                                                          "observation": 0.1, "paths": 0.0, "resets": 0.0,
+                                                          "rest": 0.15}}]}  # fmt: skip
     learner = {"timestamp": "t1", "results": {
         "updates_per_s": {"fast/cpu": 3.0, "paper/cpu": 0.1}, "fast_over_paper_cpu": 30.0,
         "replay_memory": {"transitions": 10000, "channels": 5, "mib": 60.0, "reference_mib_float32": 1757.8,
@@ -23,3 +25,4 @@ def test_summary_puts_every_figure_beside_its_reference_or_goal():
     text = to_markdown(summary)
     assert "| lifting_4-small_empty (raycast) | 63.00 | decisions/s | 21.00 | 3.00 | 3.00 | 0.50 | 190 |" in text
     assert "training decisions per second, 1 env worker(s)" in text
+    assert "| lifting_4-small_empty (raycast) | 50.0 | 20.0 | 5.0 | 10.0 | 0.0 | 0.0 | 15.0 |" in text
