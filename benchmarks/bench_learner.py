@@ -98,6 +98,7 @@ def replay_memory(capacity: int = 10_000, distinct: int = 300) -> dict[str, Any]
     transitions = real_transitions(experiment, distinct)
     channels = transitions[0].state.shape[0]
     gc.collect()
+    trim_heap()  # what earlier measurements freed must not shrink the process below the baseline later
     before = _rss_bytes()
     buffer = make_replay_buffer(capacity, 32)
     for start in range(0, capacity, 100):

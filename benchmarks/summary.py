@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from benchmarks import bench_env, bench_learner
+from benchmarks import bench_env
 
 RESULTS = Path("benchmarks/results")
 
@@ -86,9 +88,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     env_path, learner_path = RESULTS / "bench_env.json", RESULTS / "bench_learner.json"
     if not args.skip_run:
-        bench_env.main(["--seconds", str(args.seconds), "--repeats", str(args.repeats), "--observations", "raycast",
-                        "render"])  # fmt: skip
-        bench_learner.main([])
+        # Each benchmark in its own process, so one's memory (torch, the env's buffers) does not enter the other's.
+        run = [sys.executable, "-m"]
+        subprocess.run([*run, "benchmarks.bench_env", "--seconds", str(args.seconds), "--repeats", str(args.repeats),
+                        "--observations", "raycast", "render"], check=True)  # fmt: skip
+        subprocess.run([*run, "benchmarks.bench_learner"], check=True)
     summary = summarize(json.loads(env_path.read_text()), json.loads(learner_path.read_text()))
     (RESULTS / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     text = to_markdown(summary)
