@@ -207,29 +207,27 @@ def assemble_points(ex, ey, cos_h, sin_h, az_x, az_y, ranges, k_seen, m_seen, se
             face_layer[r] = seen_layer[n]
             r += 1
     order = np.argsort((segment + 1) * (len(az_x) + 1) + face_k, kind="mergesort")
-    extra = 0
+    # How many points go between each consecutive pair (0: not neighbouring azimuths on one edge, or no gap).
+    fill_count = np.zeros(max(num_faces - 1, 0), np.int64)
     for q in range(num_faces - 1):
         a, b = order[q], order[q + 1]
         if segment[a] == segment[b] and segment[b] >= 0 and face_k[b] - face_k[a] == 1:
             gap = math.hypot(face_x[b] - face_x[a], face_y[b] - face_y[a])
             if spacing < gap < max_gap:
-                extra += math.ceil(gap / spacing) - 1
+                fill_count[q] = math.ceil(gap / spacing) - 1
+    extra = fill_count.sum()
     fill_x = np.empty(extra)
     fill_y = np.empty(extra)
     fill_layer = np.empty(extra, np.int64)
     e = 0
     for q in range(num_faces - 1):
-        a, b = order[q], order[q + 1]
-        if segment[a] == segment[b] and segment[b] >= 0 and face_k[b] - face_k[a] == 1:
-            gap = math.hypot(face_x[b] - face_x[a], face_y[b] - face_y[a])
-            if spacing < gap < max_gap:
-                count = math.ceil(gap / spacing) - 1
-                for t in range(count):
-                    step = (t + 1) / (count + 1)
-                    fill_x[e] = face_x[a] + (face_x[b] - face_x[a]) * step
-                    fill_y[e] = face_y[a] + (face_y[b] - face_y[a]) * step
-                    fill_layer[e] = face_layer[a]
-                    e += 1
+        a, b, count = order[q], order[q + 1], fill_count[q]
+        for t in range(count):
+            step = (t + 1) / (count + 1)
+            fill_x[e] = face_x[a] + (face_x[b] - face_x[a]) * step
+            fill_y[e] = face_y[a] + (face_y[b] - face_y[a]) * step
+            fill_layer[e] = face_layer[a]
+            e += 1
     num_far = 0
     for f in range(len(far_bin)):
         if far_elevation[f] > reach[far_bin[f], far_range[f]]:
