@@ -6,7 +6,10 @@ call per request, which matters at thousands of calls per decision).
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import tempfile
 
 import numpy as np
 import pybullet as p
@@ -71,7 +74,7 @@ class World:
         hx, hy, hz = half
         top = [(-hx, -hy, hz), (hx, -hy, hz), (hx, hy, hz), (-hx, hy, hz)]  # counter-clockwise seen from above
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-        vis = p.createVisualShape(p.GEOM_MESH, vertices=top, indices=[0, 1, 2, 0, 2, 3], rgbaColor=FLOOR_COLOR,
+        vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file(top, (0, 1, 2, 0, 2, 3)), rgbaColor=FLOOR_COLOR,
                                   physicsClientId=cid)  # fmt: skip
         return p.createMultiBody(0, col, vis, (0.0, 0.0, -hz), physicsClientId=cid)
 
@@ -87,8 +90,10 @@ class World:
         for corner in layout.corners:
             for tri in corner.pieces():
                 verts = [(x, y, z) for x, y in tri for z in (0.0, WALL_HEIGHT)]
+                # The collision hull from the vertices, as the reference builds it (a hull loaded from a file
+                # collides differently); the visual mesh from a file (see mesh_file).
                 col = p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=cid)
-                vis = p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=_prism_indices(),
+                vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file(verts, _prism_indices()),
                                           rgbaColor=OBSTACLE_COLOR, physicsClientId=cid)  # fmt: skip
                 self.obstacle_ids.add(p.createMultiBody(0, col, vis, (0, 0, 0), physicsClientId=cid))
         if layout.receptacle is not None:
@@ -107,6 +112,33 @@ class World:
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
         return np.array([p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in bodies]).reshape(-1, 3)
+
+
+_MESH_DIR: tempfile.TemporaryDirectory | None = None
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_mesh_file(vertices: tuple[tuple[float, float, float], ...], indices: tuple[int, ...]) -> str:
+    global _MESH_DIR
+    if _MESH_DIR is None:  # one folder per process, removed when the interpreter exits
+        _MESH_DIR = tempfile.TemporaryDirectory(prefix="sim_env_meshes_")
+    path = os.path.join(_MESH_DIR.name, f"mesh_{_cached_mesh_file.cache_info().currsize}.obj")
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in zip(indices[::3], indices[1::3], indices[2::3], strict=True)]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return path
+
+
+def mesh_file(vertices, indices) -> str:
+    """An OBJ file of a triangle mesh, written once per process and geometry.
+
+    PyBullet keeps the memory of meshes given as vertex lists after ``resetSimulation`` (about 24 KB per reset for
+    the 21 rounded-corner pieces of ``large_doors``: 10 KB of visual shapes, 14 KB of collision hulls), but not of
+    meshes loaded from files. Only the visual shapes use files: a collision hull loaded from a file makes different
+    contacts than the one the reference builds from the vertices.
+    """
+    return _cached_mesh_file(tuple(tuple(float(c) for c in v) for v in vertices), tuple(int(i) for i in indices))
 
 
 def _prism_indices() -> list[int]:
