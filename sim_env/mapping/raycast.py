@@ -123,12 +123,13 @@ def profile_extent(spec: RobotSpec, carrying: bool) -> float:
     return float(np.hypot(*_local_profile(spec, carrying)[0].T).max())
 
 
-def robot_profile(robot: Robot) -> list[tuple[np.ndarray, int]]:
+def robot_profile(robot: Robot, pose: tuple[float, float, float] | None = None) -> list[tuple[np.ndarray, int]]:
     """Another robot as seen by a camera: its low base front, its full-height body and what it carries.
 
-    The hooks body is invisible (it has no visual shape), so cameras do not see it.
+    The hooks body is invisible (it has no visual shape), so cameras do not see it. ``pose``: the robot's pose when
+    the caller has just read it.
     """
-    x, y, h = robot.pose()
+    x, y, h = robot.pose() if pose is None else pose
     c, s = math.cos(h), math.sin(h)
     local, bounds = _local_profile(robot.spec, bool(robot.carrying))
     world = local @ np.array([[c, s], [-s, c]]) + np.array([x, y])
@@ -254,9 +255,9 @@ class RaycastCamera:
         for r in sim.robots:
             if r is viewer:
                 continue
-            x, y, _ = r.pose()
-            if within_reach(x, y, profile_extent(r.spec, bool(r.carrying))):
-                profiles += robot_profile(r)
+            pose = r.pose()
+            if within_reach(pose[0], pose[1], profile_extent(r.spec, bool(r.carrying))):
+                profiles += robot_profile(r, pose)
         return squares, profiles
 
     def _draw_dynamic(self, sim: Simulation, squares: np.ndarray, profiles) -> tuple[np.ndarray, list]:
