@@ -39,17 +39,17 @@ class Corner:
 
     def pieces(self) -> list[np.ndarray]:
         """The three convex triangles (world xy) that approximate the filled region between the walls and the arc."""
+        apex = np.asarray(self.apex, dtype=float)
+        return [apex + local for local in self.local_pieces()]
+
+    def local_pieces(self) -> list[np.ndarray]:
+        """:meth:`pieces` relative to the apex: the same four shapes (one per ``inward``) in every room."""
         r = CORNER_SIDE
         angles = np.deg2rad([180.0, 210.0, 240.0, 270.0])
         # Arc around (r, r) in the local frame where the free quadrant is +x, +y.
         arc = np.stack([r + r * np.cos(angles), r + r * np.sin(angles)], axis=1)
         sign = np.asarray(self.inward, dtype=float)
-        apex = np.asarray(self.apex, dtype=float)
-        tris = []
-        for k in range(3):
-            local = np.array([(0.0, 0.0), arc[k], arc[k + 1]])
-            tris.append(apex + local * sign)
-        return tris
+        return [np.array([(0.0, 0.0), arc[k], arc[k + 1]]) * sign for k in range(3)]
 
     def polygon(self) -> np.ndarray:
         """The whole filled region as one (non-convex) polygon, for rasterising."""
