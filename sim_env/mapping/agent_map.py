@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_env.mapping.camera import Capture, LayeredCapture
+from sim_env.mapping.camera import CellCapture, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.planning import PathPlanner
 from sim_env.robots.spec import HALF_WIDTH
@@ -33,7 +33,7 @@ class GroundTruthMap:
             planner = self._planners[self.radius] = PathPlanner(self.grid, self.occupancy, self.radius, HALF_WIDTH)
         return planner
 
-    def integrate(self, capture: Capture | LayeredCapture) -> None:
+    def integrate(self, capture: CellCapture | LayeredCapture) -> None:
         """Ground truth needs no updates."""
 
 
@@ -54,7 +54,7 @@ class CameraMap:
             self._planner = PathPlanner(self.grid, self.occupancy, self.radius, HALF_WIDTH)
         return self._planner
 
-    def integrate(self, capture: Capture | LayeredCapture) -> None:
+    def integrate(self, capture: CellCapture | LayeredCapture) -> None:
         """Write a capture: per cell the highest point of this frame wins and overwrites what was there."""
         overhead = self.overhead.ravel()
         occupancy = self.occupancy.ravel()

@@ -1,6 +1,6 @@
 """The forward-facing RGB-D camera of every robot (reference §5.1, §5.2), rendered with PyBullet.
 
-A capture returns the 3-D points the camera's pixels see and their class values, ready to be written into the
+A capture returns what the camera's pixels see as map cells and class values, ready to be written into the
 robot's own overhead map. Rendering is the reference path; any faster way to produce the same points must be held
 against it in tests.
 """
@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pybullet as p
 
-from sim_env.mapping.cells import highest_per_cell
+from sim_env.mapping.cells import frame_cells
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
 from sim_env.robots.spec import BACKPACK_OFFSET, HEIGHT, TOP_LENGTH
 
@@ -84,22 +84,17 @@ class CameraSpec:
 
 
 @dataclass
-class Capture:
-    """What one camera capture saw: world points (N, 3), their class values (N,) and obstacle flags (N,)."""
+class CellCapture:
+    """What one rendered capture saw, already reduced to map cells: flat cell indices (N,), their class values (N,)
+    and obstacle flags (N,), one entry per cell (the frame's highest point in it, reference §5.4)."""
 
-    points: np.ndarray
+    cells: np.ndarray
     values: np.ndarray
     obstacle: np.ndarray
 
     def layers(self, grid) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """(cells, values, obstacle) to write in order: later entries overwrite earlier ones.
-
-        Points are written from low to high, so per cell the highest point of the frame wins (reference §5.4).
-        """
-        i, j = grid.world_to_pixel(self.points[:, :2])
-        cells = i * grid.shape[1] + j
-        last = highest_per_cell(cells, np.ascontiguousarray(self.points[:, 2]), grid.shape[0] * grid.shape[1])
-        return [(cells[last], self.values[last], self.obstacle[last])]
+        """(cells, values, obstacle) to write; the cells are distinct, so the order of writing does not matter."""
+        return [(self.cells, self.values, self.obstacle)] if len(self.cells) else []
 
 
 @dataclass
@@ -144,11 +139,6 @@ class ClassTable:
         for b in objects:
             self.values[b + 1] = OBJECT
 
-    def lookup(self, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        index = np.clip(body_ids + 1, 0, len(self.values) - 1)
-        index[body_ids + 1 >= len(self.values)] = 0  # bodies made later (none today) read as unknown
-        return self.values[index], self.obstacle[index]
-
 
 class RenderedCamera:
     """Captures with ``pybullet.getCameraImage`` (TinyRenderer, or EGL when its plugin is loaded)."""
@@ -161,7 +151,7 @@ class RenderedCamera:
     def for_sim(cls, spec: CameraSpec, sim: Simulation) -> RenderedCamera:
         return cls(spec, sim.world.client)
 
-    def capture(self, sim: Simulation, robot: Robot) -> Capture:
+    def capture(self, sim: Simulation, robot: Robot) -> CellCapture:
         spec = self.spec
         eye, forward, right, up = spec.frame(robot.pose())
         view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
@@ -169,19 +159,17 @@ class RenderedCamera:
             spec.width_px, spec.height_px, view, spec.projection, renderer=p.ER_TINY_RENDERER,
             physicsClientId=self.client,
         )  # fmt: skip
-        buffer = np.asarray(depth_buffer, np.float32).ravel()
-        seg = np.asarray(segmentation, np.int32).ravel()
-        depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
+        buffer = np.ascontiguousarray(depth_buffer, np.float32).ravel()
+        seg = np.ascontiguousarray(segmentation, np.int32).ravel()
         tu, tv = spec.flat_tangents
-        # Per component: point = eye + depth (forward + tu right + tv up), without (H, W, 3) temporaries.
-        points = np.empty((len(depth), 3), np.float32)
-        for axis in range(3):
-            points[:, axis] = eye[axis] + depth * (forward[axis] + tu * right[axis] + tv * up[axis])
-        values, obstacle = sim.classes.lookup(seg)
+        grid = sim.grid
+        rows, cols = grid.shape
+        classes = sim.classes
         # Rays that hit nothing within the far plane are written as unknown at their 1 m point (reference §5.4).
-        far = (seg < 0) | (depth >= spec.far * 0.9999)
-        values = np.where(far, UNKNOWN, values)
-        return Capture(points, values, obstacle & ~far)
+        return CellCapture(*frame_cells(
+            buffer, seg, tu, tv, eye, forward, right, up, spec.near, spec.far, classes.values, classes.obstacle,
+            rows, cols, float(grid.pixels_per_metre),
+        ))  # fmt: skip
 
 
 def _raycast(spec: CameraSpec, sim: Simulation):

@@ -1,32 +1,81 @@
-"""Per-cell reduction of a rendered point cloud (numba): the highest point of each map cell, in one pass.
+"""A rendered depth and segmentation frame turned into map cells (numba), in one pass over its pixels.
 
-A rendered frame has 43 000 points; sorting them by (cell, height) cost more than a millisecond a capture.
+Per pixel: the depth from the buffer, the world point on the pixel's ray, its cell and class; per cell the highest
+point of the frame wins (reference §5.4). The arithmetic follows the numpy expressions it replaced operation by
+operation (float32 depth, float64 points rounded to float32), so the cells and values are the same bit for bit; a
+frame of 43 000 pixels takes a fraction of a millisecond instead of about 1.5 ms.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def highest_per_cell(cells: np.ndarray, z: np.ndarray, num_cells: int) -> np.ndarray:
-    """Indices of the highest point of every cell that holds points (on equal heights the later point wins)."""
+def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_values, class_obstacle, rows, cols,
+                ppm):  # fmt: skip
+    """(cells, values, obstacle) of the highest point per map cell of a rendered frame.
+
+    buffer (N,) float32 depth buffer in [0, 1]; seg (N,) int32 body ids (-1: background); tu, tv (N,) float32
+    tangent offsets of the pixel rays; eye, forward, right, up (3,) float64 camera frame; class_values (B,) float32
+    and class_obstacle (B,) bool indexed by body id + 1 (ids past the table read as unknown, entry 0). Rays that hit
+    nothing within the far plane are written as unknown (0) at their far point and are no obstacle evidence. On
+    equal heights the later pixel wins; cells come out in increasing order.
+    """
+    n = len(buffer)
+    f32_far = np.float32(far)
+    f32_span = np.float32(far - near)
+    f32_product = np.float32(far * near)
+    f32_far_limit = np.float32(far * 0.9999)
+    half_rows = rows / 2
+    half_cols = cols / 2
+    num_cells = rows * cols
     best = np.full(num_cells, -np.inf)
     winner = np.full(num_cells, -1, np.int64)
-    for n in range(len(cells)):
-        c = cells[n]
-        if z[n] >= best[c]:
-            best[c] = z[n]
-            winner[c] = n
+    pixel_value = np.empty(n, np.float32)
+    pixel_obstacle = np.empty(n, np.bool_)
+    size = len(class_values)
+    for k in range(n):
+        depth = f32_product / (f32_far - f32_span * buffer[k])  # float32 throughout
+        d = np.float64(depth)
+        t_u = np.float64(tu[k])
+        t_v = np.float64(tv[k])
+        x = np.float32(eye[0] + d * (forward[0] + t_u * right[0] + t_v * up[0]))
+        y = np.float32(eye[1] + d * (forward[1] + t_u * right[1] + t_v * up[1]))
+        z = np.float32(eye[2] + d * (forward[2] + t_u * right[2] + t_v * up[2]))
+        index = seg[k] + 1
+        if index < 0:
+            index = 0
+        if index >= size:
+            index = 0
+        if seg[k] < 0 or depth >= f32_far_limit:
+            pixel_value[k] = 0.0
+            pixel_obstacle[k] = False
+        else:
+            pixel_value[k] = class_values[index]
+            pixel_obstacle[k] = class_obstacle[index]
+        i = min(max(math.floor(half_rows - np.float64(y) * ppm), 0), rows - 1)
+        j = min(max(math.floor(half_cols + np.float64(x) * ppm), 0), cols - 1)
+        c = i * cols + j
+        if z >= best[c]:
+            best[c] = z
+            winner[c] = k
     count = 0
     for c in range(num_cells):
         if winner[c] >= 0:
             count += 1
-    out = np.empty(count, np.int64)
-    k = 0
+    cells = np.empty(count, np.int64)
+    values = np.empty(count, np.float32)
+    obstacle = np.empty(count, np.bool_)
+    m = 0
     for c in range(num_cells):
-        if winner[c] >= 0:
-            out[k] = winner[c]
-            k += 1
-    return out
+        k = winner[c]
+        if k >= 0:
+            cells[m] = c
+            values[m] = pixel_value[k]
+            obstacle[m] = pixel_obstacle[k]
+            m += 1
+    return cells, values, obstacle

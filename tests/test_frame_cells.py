@@ -1,0 +1,62 @@
+"""The compiled frame-to-cells pass equals the numpy expressions of the rendered camera, bit for bit."""
+
+import numpy as np
+import pybullet as p
+import pytest
+
+import sim_env
+from sim_env.mapping.cells import frame_cells
+
+
+def _numpy_frame_cells(buffer, seg, spec, eye, forward, right, up, classes, grid):
+    """The rendered camera's numpy path: points from depth, classes by body id, the highest point per cell."""
+    depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * buffer)
+    tu, tv = spec.flat_tangents
+    points = np.empty((len(depth), 3), np.float32)
+    for axis in range(3):
+        points[:, axis] = eye[axis] + depth * (forward[axis] + tu * right[axis] + tv * up[axis])
+    index = np.clip(seg + 1, 0, len(classes.values) - 1)
+    index[seg + 1 >= len(classes.values)] = 0
+    values, obstacle = classes.values[index], classes.obstacle[index]
+    far = (seg < 0) | (depth >= spec.far * 0.9999)
+    values = np.where(far, 0.0, values).astype(np.float32)
+    obstacle = obstacle & ~far
+    i, j = grid.world_to_pixel(points[:, :2])
+    cells = i * grid.shape[1] + j
+    # Highest point per cell, the later pixel on equal heights: sort by (cell, height, pixel), keep each cell's last.
+    order = np.lexsort((np.arange(len(cells)), points[:, 2], cells))
+    last = order[np.r_[cells[order][1:] != cells[order][:-1], True]]
+    return cells[last], values[last], obstacle[last]
+
+
+@pytest.mark.parametrize("layout", ["small_divider", "large_doors"])
+def test_frame_cells_match_the_numpy_path_on_rendered_frames(layout):
+    env = sim_env.parallel_env(team="lifting_4", layout=layout, camera="render")
+    env.reset(seed=5)
+    sim = env.unwrapped.sim
+    spec, grid, classes = sim.camera.spec, sim.grid, sim.classes
+    rows, cols = grid.shape
+    seen = 0
+    try:
+        for robot in sim.robots:
+            x, y, h = robot.pose()
+            for turn in (0.0, 2.1, 4.2):
+                eye, forward, right, up = spec.frame((x, y, h + turn))
+                view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist())
+                image = p.getCameraImage(spec.width_px, spec.height_px, view, spec.projection,
+                                         renderer=p.ER_TINY_RENDERER, physicsClientId=sim.world.client)  # fmt: skip
+                buffer = np.ascontiguousarray(image[3], np.float32).ravel()
+                seg = np.ascontiguousarray(image[4], np.int32).ravel()
+                seg[::997] = len(classes.values) + 3  # ids past the table read as unknown
+                tu, tv = spec.flat_tangents
+                ppm = float(grid.pixels_per_metre)
+                got = frame_cells(buffer, seg, tu, tv, eye, forward, right, up, spec.near, spec.far,
+                                  classes.values, classes.obstacle, rows, cols, ppm)  # fmt: skip
+                want = _numpy_frame_cells(buffer, seg, spec, eye, forward, right, up, classes, grid)
+                for a, b in zip(got, want, strict=True):
+                    np.testing.assert_array_equal(a, b)
+                assert got[1].dtype == np.float32 and got[2].dtype == bool
+                seen += len(got[0])
+        assert seen > 5000
+    finally:
+        env.close()
