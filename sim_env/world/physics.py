@@ -21,6 +21,8 @@ OBSTACLE_COLOR = (0.9, 0.9, 0.9, 1.0)
 RECEPTACLE_COLOR = (1.0, 0.0, 0.0, 1.0)
 FLOOR_COLOR = (0.95, 0.95, 0.95, 1.0)
 REMOVED_POSITION = (0.0, 0.0, -1000.0)
+FLOOR_VISUAL_MARGIN = 0.02  # how far the floor is drawn under the walls
+WALL_VISUAL_DEPTH = 0.02  # how deep behind their inner faces the outer walls are drawn
 
 
 def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
@@ -33,6 +35,7 @@ class World:
     def __init__(self, gui: bool = False):
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         self.obstacle_ids: set[int] = set()
+        self.obstacle_footprints: list[tuple[int, np.ndarray]] = []  # (body, world xy polygon) of every obstacle
         self.floor_id = -1
         self.receptacle_id: int | None = None
 
@@ -44,6 +47,7 @@ class World:
         p.setRealTimeSimulation(0, physicsClientId=cid)
         p.setGravity(0, 0, -9.8, physicsClientId=cid)
         self.obstacle_ids = set()
+        self.obstacle_footprints = []
         self.receptacle_id = None
 
     def close(self) -> None:
@@ -68,7 +72,7 @@ class World:
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=color, physicsClientId=cid)
         return p.createMultiBody(mass, col, vis, center, yaw_quaternion(yaw), physicsClientId=cid)
 
-    def _floor(self, half: tuple[float, float, float]) -> int:
+    def _floor(self, half: tuple[float, float, float], visible_half: tuple[float, float]) -> int:
         """The floor: a deep box for contacts, drawn as its top face only, in tiles (see :mod:`.meshes`).
 
         Cameras only ever see the top face, but TinyRenderer rasterises every triangle it is given; the box's
@@ -76,21 +80,47 @@ class World:
         """
         cid = self.client
         hx, hy, hz = half
-        path, scale = tiled_square_visual(hx, hy)
+        path, scale = tiled_square_visual(*visible_half)
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
         vis = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, rgbaColor=FLOOR_COLOR,
                                   visualFramePosition=(0.0, 0.0, hz), physicsClientId=cid)  # fmt: skip
         return p.createMultiBody(0, col, vis, (0.0, 0.0, -hz), physicsClientId=cid)
 
+    def _wall(self, box) -> int:
+        """An outer wall: its whole box for contacts, drawn as a thin slab behind its inner face.
+
+        Cameras inside the room see only the inner face; the 1.4 m of wall behind it would still be rasterised.
+        """
+        cid = self.client
+        (cx, cy), (sx, sy) = box.center, box.size
+        half = (sx / 2, sy / 2, WALL_HEIGHT / 2)
+        axis = 0 if abs(cx) > abs(cy) else 1  # the wall's thickness runs along the axis pointing out of the room
+        outward = math.copysign(1.0, (cx, cy)[axis])
+        visual_half = [sx / 2, sy / 2, WALL_HEIGHT / 2]
+        offset = [0.0, 0.0, 0.0]
+        visual_half[axis] = WALL_VISUAL_DEPTH / 2
+        offset[axis] = outward * (WALL_VISUAL_DEPTH - (sx, sy)[axis]) / 2  # the slab's inner face on the wall's
+        other = 1 - axis
+        visual_half[other] = min(visual_half[other], self._room_half[other] + WALL_VISUAL_DEPTH)
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        path, scale = tiled_box_visual(visual_half)
+        vis = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, visualFramePosition=offset,
+                                  rgbaColor=OBSTACLE_COLOR, physicsClientId=cid)  # fmt: skip
+        return p.createMultiBody(0, col, vis, (cx, cy, WALL_HEIGHT / 2), physicsClientId=cid)
+
     def build_room(self, layout: LayoutGeometry) -> None:
         """Floor, walls, dividers, rounded corners and the (visual-only) receptacle."""
         cid = self.client
         length, width = layout.room_length, layout.room_width
+        self._room_half = (length / 2, width / 2)
         floor_half = ((length + 2 * WALL_THICKNESS) / 2, (width + 2 * WALL_THICKNESS) / 2, 5.0)
-        self.floor_id = self._floor(floor_half)
-        for box in (*layout.walls(), *layout.dividers):
+        self.floor_id = self._floor(floor_half, (length / 2 + FLOOR_VISUAL_MARGIN, width / 2 + FLOOR_VISUAL_MARGIN))
+        for box in layout.walls():
+            self._add_obstacle(self._wall(box), box.polygon())
+        for box in layout.dividers:
             half = (box.size[0] / 2, box.size[1] / 2, WALL_HEIGHT / 2)
-            self.obstacle_ids.add(self._box((*box.center, WALL_HEIGHT / 2), half, OBSTACLE_COLOR, tiled=True))
+            body = self._box((*box.center, WALL_HEIGHT / 2), half, OBSTACLE_COLOR, tiled=True)
+            self._add_obstacle(body, box.polygon())
         for corner in layout.corners:
             for tri, local in zip(corner.pieces(), corner.local_pieces(), strict=True):
                 # The collision hull from the vertices, as the reference builds it (a hull loaded from a file
@@ -102,10 +132,14 @@ class World:
                 vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file(local_verts, prism_indices()),
                                           visualFramePosition=(*corner.apex, 0.0), rgbaColor=OBSTACLE_COLOR,
                                           physicsClientId=cid)  # fmt: skip
-                self.obstacle_ids.add(p.createMultiBody(0, col, vis, (0, 0, 0), physicsClientId=cid))
+                self._add_obstacle(p.createMultiBody(0, col, vis, (0, 0, 0), physicsClientId=cid), tri)
         if layout.receptacle is not None:
             half = (RECEPTACLE_SIZE / 2, RECEPTACLE_SIZE / 2, 0.0001)
             self.receptacle_id = self._box((*layout.receptacle, 0.0001), half, RECEPTACLE_COLOR, collision=False)
+
+    def _add_obstacle(self, body: int, footprint: np.ndarray) -> None:
+        self.obstacle_ids.add(body)
+        self.obstacle_footprints.append((body, np.asarray(footprint, dtype=np.float64)))
 
     def add_object(self, xy: tuple[float, float], yaw: float) -> int:
         half = (OBJECT_HALF,) * 3
