@@ -29,7 +29,6 @@ from sim_env.robots.types import ROBOT_TYPES
 from sim_env.tasks.rewards import partial_reward, success_reward
 from sim_env.world.objects import ObjectSet, ObjectStatus
 from sim_env.world.physics import World
-from sim_env.world.proximity import ObstacleNeighbourhoods
 
 PLACEMENT_ATTEMPTS = 1000
 SETTLE_MAX_TICKS = 800
@@ -39,9 +38,6 @@ OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the fl
 OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
 # Named random streams (STYLE §6): adding draws to one never shifts another.
 STREAMS = ("layout", "placement", "throw")
-# Beyond two robots' reaches: Bullet's 0.02 m contact threshold, a tick of motion, and an object lifted this tick,
-# whose contacts were computed where it lay (up to about 0.01 m past the carry reach), with room to spare.
-ROBOT_CONTACT_SLACK = 0.08
 
 
 @dataclass
@@ -103,8 +99,6 @@ class Simulation:
                     self.body_owner[body] = robot
                 self.robots.append(robot)
                 index += 1
-        self.tick_poses = [r.pose() for r in self.robots]
-        self.neighbourhoods = ObstacleNeighbourhoods(self.grid, self.world.obstacle_footprints)
         self._settle()
         self._build_maps()
 
@@ -182,17 +176,12 @@ class Simulation:
         ticks = 0
         robots = self.robots
         step = self.world.step
-        poses = self.tick_poses
-        read_poses = [r.body.pose for r in robots]
         busy = all(r.state is not RobotState.IDLE for r in robots)
         while busy:
             step()
             ticks += 1
-            # Every robot's pose once per tick: its own controller and the others' contact checks use it.
-            for k, read in enumerate(read_poses):
-                poses[k] = read()
-            for r, pose in zip(robots, poses, strict=True):
-                busy &= r.tick(pose)
+            for r in robots:
+                busy &= r.tick()
         self.ticks += ticks
         self._process_objects(tracked, start)
         self._select_ready()
@@ -356,37 +345,11 @@ class Simulation:
         self.body_owner.pop(body, None)
 
     def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
-        """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y) now.
+        """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).
 
-        This runs every tick for every moving robot. Only pairs that could be in contact are asked for contact
-        points: the obstacles listed for the robot's cell (:mod:`sim_env.world.proximity`) and the robots whose
-        centres are within both reaches and ``ROBOT_CONTACT_SLACK`` of this tick's poses. Outside the map grid
-        it falls back to a PyBullet broadphase query (:meth:`classify_contacts_broadphase`), which gives the same
-        answers at about three times the cost.
-        """
-        reach = robot.carry_reach if robot.carrying else robot.reach
-        obstacles = self.neighbourhoods.candidates(x, y, reach)
-        if obstacles is None:
-            return self.classify_contacts_broadphase(robot, x, y)
-        others = []
-        for other, (ox, oy, _) in zip(self.robots, self.tick_poses, strict=True):
-            if other is not robot:
-                limit = reach + (other.carry_reach if other.carrying else other.reach) + ROBOT_CONTACT_SLACK
-                if (ox - x) * (ox - x) + (oy - y) * (oy - y) <= limit * limit:
-                    others.append(other)
-        if not obstacles and not others:
-            return False, False
-        cid = self.world.client
-        own = robot.collision_bodies
-        obstacle = any(p.getContactPoints(b, body, physicsClientId=cid) for body in obstacles for b in own)
-        other = any(p.getContactPoints(b, body, physicsClientId=cid)
-                    for o in others for body in o.collision_bodies for b in own)  # fmt: skip
-        return obstacle, other
-
-    def classify_contacts_broadphase(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
-        """:meth:`classify_contacts` through a PyBullet query for the bodies overlapping the robot's box.
-
-        Only pairs among those bodies are asked for contact points (the floor's many contacts are never read).
+        A cheap broadphase query around the robot finds the obstacles and other robots' bodies that could touch
+        it; only those pairs are asked for contact points (the floor's many contacts are never read). This runs
+        every tick for every moving robot, hence the direct pybullet calls.
         """
         reach = robot.carry_reach if robot.carrying else robot.reach
         cid = self.world.client

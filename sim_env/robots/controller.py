@@ -89,10 +89,10 @@ class MotionController:
         x, y, _ = self.body.pose()
         self.start_xy = (x, y)
 
-    def tick(self, pose: tuple[float, float, float]) -> EndReason | None:
-        """Advance one physics tick from the body's pose after it; returns why the move ended, or None."""
+    def tick(self) -> EndReason | None:
+        """Advance one physics tick; returns why the move ended, or None while it goes on."""
         self.ticks += 1
-        x, y, h = pose
+        x, y, h = self.body.pose()
         prev = self.prev
         self.prev = (x, y, h)
         if prev is not None:

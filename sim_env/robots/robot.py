@@ -104,14 +104,14 @@ class Robot:
         self.action_ticks = 0
         self.objects_this_action = 0
 
-    def tick(self, pose: tuple[float, float, float]) -> bool:
-        """One control step after a physics tick, from the robot's pose after it; returns whether it is still busy."""
+    def tick(self) -> bool:
+        """One control step after a physics tick; returns whether the robot is still busy."""
         self.action_ticks += 1
         self.ticks_since_decision += 1
         if self.action_ticks % MAP_CAPTURE_PERIOD == 0:
             self.sim.on_periodic_capture(self)
         if self.state is RobotState.MOVING:
-            reason = self.controller.tick(pose)
+            reason = self.controller.tick()
             if reason is not None:
                 self._end_move(reason)
         elif self.state is RobotState.MANIPULATING:

@@ -35,7 +35,6 @@ class World:
     def __init__(self, gui: bool = False):
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         self.obstacle_ids: set[int] = set()
-        self.obstacle_footprints: list[tuple[int, np.ndarray]] = []  # (body, world xy polygon) of every obstacle
         self.floor_id = -1
         self.receptacle_id: int | None = None
 
@@ -47,7 +46,6 @@ class World:
         p.setRealTimeSimulation(0, physicsClientId=cid)
         p.setGravity(0, 0, -9.8, physicsClientId=cid)
         self.obstacle_ids = set()
-        self.obstacle_footprints = []
         self.receptacle_id = None
 
     def close(self) -> None:
@@ -116,11 +114,10 @@ class World:
         floor_half = ((length + 2 * WALL_THICKNESS) / 2, (width + 2 * WALL_THICKNESS) / 2, 5.0)
         self.floor_id = self._floor(floor_half, (length / 2 + FLOOR_VISUAL_MARGIN, width / 2 + FLOOR_VISUAL_MARGIN))
         for box in layout.walls():
-            self._add_obstacle(self._wall(box), box.polygon())
+            self.obstacle_ids.add(self._wall(box))
         for box in layout.dividers:
             half = (box.size[0] / 2, box.size[1] / 2, WALL_HEIGHT / 2)
-            body = self._box((*box.center, WALL_HEIGHT / 2), half, OBSTACLE_COLOR, tiled=True)
-            self._add_obstacle(body, box.polygon())
+            self.obstacle_ids.add(self._box((*box.center, WALL_HEIGHT / 2), half, OBSTACLE_COLOR, tiled=True))
         for corner in layout.corners:
             for tri, local in zip(corner.pieces(), corner.local_pieces(), strict=True):
                 # The collision hull from the vertices, as the reference builds it (a hull loaded from a file
@@ -132,14 +129,10 @@ class World:
                 vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file(local_verts, prism_indices()),
                                           visualFramePosition=(*corner.apex, 0.0), rgbaColor=OBSTACLE_COLOR,
                                           physicsClientId=cid)  # fmt: skip
-                self._add_obstacle(p.createMultiBody(0, col, vis, (0, 0, 0), physicsClientId=cid), tri)
+                self.obstacle_ids.add(p.createMultiBody(0, col, vis, (0, 0, 0), physicsClientId=cid))
         if layout.receptacle is not None:
             half = (RECEPTACLE_SIZE / 2, RECEPTACLE_SIZE / 2, 0.0001)
             self.receptacle_id = self._box((*layout.receptacle, 0.0001), half, RECEPTACLE_COLOR, collision=False)
-
-    def _add_obstacle(self, body: int, footprint: np.ndarray) -> None:
-        self.obstacle_ids.add(body)
-        self.obstacle_footprints.append((body, np.asarray(footprint, dtype=np.float64)))
 
     def add_object(self, xy: tuple[float, float], yaw: float) -> int:
         half = (OBJECT_HALF,) * 3
