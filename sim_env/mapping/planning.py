@@ -15,14 +15,13 @@ from itertools import pairwise
 import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 from skimage.draw import line
 from skimage.morphology import disk
 
 from sim_env.errors import SimEnvError
 
 from .grid import XY, MapGrid
+from .grid_search import grid_shortest_paths
 
 # Douglas-Peucker tolerance in pixels for simplifying the dense pixel path.
 SIMPLIFY_TOLERANCE_PX = 1.0
@@ -125,7 +124,7 @@ class PathPlanner:
         # Bounded LRU: a long episode asks for thousands of distinct sources (one per decision); frequently used
         # sources such as the receptacle stay, the rest are evicted so memory stays flat.
         self._cache: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._grid_graph: csr_matrix | None = None
+        self._region_free: np.ndarray | None = None  # contiguous, for the search kernel
 
     @property
     def free(self) -> np.ndarray:
@@ -202,12 +201,6 @@ class PathPlanner:
         dense = np.stack([flat // width + rows.start, flat % width + cols.start], axis=1)
         return simplify_pixel_path(dense, self._free)
 
-    def _graph(self) -> csr_matrix:
-        """The 8-connected grid graph of the free cells in the room region (edge lengths 1 and sqrt 2 px)."""
-        if self._grid_graph is None:
-            self._grid_graph = grid_graph(self._free[self._region])
-        return self._grid_graph
-
     def _search(self, source: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Distance image (m) and predecessors (region-flat) from a free source cell, cached per planner."""
         cached = self._cache.get(source)
@@ -215,42 +208,14 @@ class PathPlanner:
             self._cache.move_to_end(source)
             return cached
         rows, cols = self._region
-        width = cols.stop - cols.start
-        node = (source[0] - rows.start) * width + (source[1] - cols.start)
+        if self._region_free is None:
+            self._region_free = np.ascontiguousarray(self._free[self._region])
         # Only the room region can be free; searching it alone is much cheaper than the padded grid.
-        dist, predecessors = dijkstra(self._graph(), directed=True, indices=node, return_predecessors=True)
+        dist, predecessors = grid_shortest_paths(self._region_free, source[0] - rows.start, source[1] - cols.start)
         distances = np.full(self.grid.shape, np.inf, dtype=np.float32)
-        distances[self._region] = dist.reshape(rows.stop - rows.start, width) / self.grid.pixels_per_metre
+        distances[self._region] = dist / self.grid.pixels_per_metre
         distances.setflags(write=False)
         self._cache[source] = (distances, predecessors)
         if len(self._cache) > SEARCH_CACHE_SIZE:
             self._cache.popitem(last=False)
         return distances, predecessors
-
-
-# The 8 neighbours in increasing flat-index order (so each CSR row comes out sorted): (di, dj, length).
-_NEIGHBOURS = ((-1, -1, math.sqrt(2)), (-1, 0, 1.0), (-1, 1, math.sqrt(2)), (0, -1, 1.0),
-               (0, 1, 1.0), (1, -1, math.sqrt(2)), (1, 0, 1.0), (1, 1, math.sqrt(2)))  # fmt: skip
-
-
-def grid_graph(free: np.ndarray) -> csr_matrix:
-    """Sparse symmetric 8-connected graph over the True cells of ``free`` (edge lengths 1 and sqrt 2 px).
-
-    Both directions of every edge are stored, so searches run as directed ones (an undirected search would
-    transpose the graph on every call); the CSR arrays are built directly, rows already sorted.
-    There is no corner-cutting check: a diagonal step needs only its two end cells free (as in the reference).
-    """
-    height, width = free.shape
-    padded = np.zeros((height + 2, width + 2), bool)
-    padded[1:-1, 1:-1] = free
-    # (cells, 8): whether each neighbour edge exists; an edge needs both of its cells free.
-    exists = np.stack([padded[1 + di : 1 + di + height, 1 + dj : 1 + dj + width] for di, dj, _ in _NEIGHBOURS], -1)
-    exists &= free[..., None]
-    exists = exists.reshape(-1, len(_NEIGHBOURS))
-    offsets = np.array([di * width + dj for di, dj, _ in _NEIGHBOURS])
-    lengths = np.array([length for _, _, length in _NEIGHBOURS])
-    rows, which = np.nonzero(exists)
-    indptr = np.zeros(height * width + 1, np.int32)
-    np.cumsum(exists.sum(axis=1), out=indptr[1:])
-    n = height * width
-    return csr_matrix((lengths[which], (rows + offsets[which]).astype(np.int32), indptr), shape=(n, n))

@@ -1,0 +1,87 @@
+"""Single-source shortest paths on the 8-connected grid of free cells (numba), for the planner's distance images.
+
+The planner asks for a whole distance image at every decision (the agent's own, and the receptacle's after each map
+change). scipy's ``csgraph.dijkstra`` needs the grid as a sparse graph: building it took 0.86 ms and the search
+0.8 ms on a 96 x 96 room here, and scikit-image's grid search (``MCP_Geometric``, the same edge lengths) 1.6 ms.
+This kernel searches the grid in place in about 0.2 ms.
+
+It is Dijkstra's algorithm with a bucket queue of width 1 px. Every step is at least 1 px long, so a cell settled
+from the bucket [k, k + 1) can only improve cells in later buckets: when a bucket is reached, its cells' distances
+are final, and they may be settled in any order. Each distance is the smallest sum ``d(u) + step`` over the cells
+``u`` it can be reached from, the same floating-point operations as any Dijkstra, so the distances equal those of
+``scipy.sparse.csgraph.dijkstra`` on the same graph bit for bit (tests/test_planning.py). Among equally short
+paths the predecessor chosen may differ.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+NO_PREDECESSOR = -9999  # as scipy marks the source and unreachable cells
+
+
+@njit(cache=True, nogil=True)
+def grid_shortest_paths(free: np.ndarray, source_i: int, source_j: int) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (h, w) float64 in pixels from a free source cell, and predecessors (h * w,) int32 flat indices.
+
+    A step joins two free cells among the 8 neighbours, of length 1 or sqrt(2); there is no corner-cutting check
+    (a diagonal step needs only its two end cells free). Unreachable and non-free cells are inf and have
+    ``NO_PREDECESSOR``, as has the source.
+    """
+    h, w = free.shape
+    width = w + 2  # a border of blocked cells spares the bounds checks
+    n = (h + 2) * width
+    passable = np.zeros(n, np.bool_)
+    for i in range(h):
+        for j in range(w):
+            passable[(i + 1) * width + j + 1] = free[i, j]
+    dist = np.full(n, np.inf)
+    pred = np.full(n, -1, np.int64)
+    settled = np.zeros(n, np.bool_)
+    # A step is under 2.5 px, so the cells waiting are in the current bucket or the next two: three bucket stacks,
+    # reused in turn. A cell enters a stack at most once per neighbour that improves it.
+    stacks = np.empty((3, 8 * n), np.int32)
+    counts = np.zeros(3, np.int64)
+    diagonal = math.sqrt(2.0)
+    offsets = (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1)
+    lengths = (diagonal, 1.0, diagonal, 1.0, 1.0, diagonal, 1.0, diagonal)
+    source = (source_i + 1) * width + source_j + 1
+    dist[source] = 0.0
+    stacks[0, 0] = source
+    counts[0] = 1
+    waiting = 1
+    bucket = 0
+    while waiting > 0:
+        b = bucket % 3
+        while counts[b] > 0:
+            counts[b] -= 1
+            waiting -= 1
+            u = stacks[b, counts[b]]
+            if settled[u]:  # an entry left behind by a later improvement
+                continue
+            settled[u] = True
+            du = dist[u]
+            for t in range(8):
+                v = u + offsets[t]
+                if passable[v] and not settled[v]:
+                    candidate = du + lengths[t]
+                    if candidate < dist[v]:
+                        dist[v] = candidate
+                        pred[v] = u
+                        target = int(candidate) % 3
+                        stacks[target, counts[target]] = v
+                        counts[target] += 1
+                        waiting += 1
+        bucket += 1
+    out_dist = np.empty((h, w))
+    out_pred = np.full(h * w, NO_PREDECESSOR, np.int32)
+    for i in range(h):
+        for j in range(w):
+            k = (i + 1) * width + j + 1
+            out_dist[i, j] = dist[k]
+            if pred[k] >= 0:
+                out_pred[i * w + j] = (pred[k] // width - 1) * w + pred[k] % width - 1
+    return out_dist, out_pred
