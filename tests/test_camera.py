@@ -164,3 +164,12 @@ def test_a_view_with_no_face_in_it_is_captured():
     grid_map.integrate(camera.capture(sim, robot))
     assert np.count_nonzero(grid_map.overhead) > 0
     assert not grid_map.occupancy.any()
+
+
+def test_the_edges_of_several_polygons_at_once_equal_those_of_each():
+    from sim_env.mapping.raycast import polygon_edges, polygons_edges
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        polygons = [rng.random((int(rng.integers(3, 9)), 2)) for _ in range(int(rng.integers(1, 5)))]
+        np.testing.assert_array_equal(polygons_edges(polygons), np.concatenate([polygon_edges(p) for p in polygons]))

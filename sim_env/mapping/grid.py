@@ -48,18 +48,25 @@ class MapGrid:
 
         A single pair gives numpy integer scalars.
         """
+        if isinstance(xy, tuple) and len(xy) == 2:  # the common single point: no arrays (this runs every step)
+            i, j = self.cell(xy)
+            return np.intp(i), np.intp(j)
         rows, cols = self.shape
         ppm = self.pixels_per_metre
-        if isinstance(xy, tuple) and len(xy) == 2:  # the common single point: no arrays (this runs every step)
-            i = min(max(math.floor(rows / 2 - xy[1] * ppm), 0), rows - 1)
-            j = min(max(math.floor(cols / 2 + xy[0] * ppm), 0), cols - 1)
-            return np.intp(i), np.intp(j)
         xy = np.asarray(xy, dtype=np.float64)
         i = np.floor(rows / 2 - xy[..., 1] * ppm).astype(np.intp)
         j = np.floor(cols / 2 + xy[..., 0] * ppm).astype(np.intp)
         # minimum/maximum rather than clip, which is several times slower on small integer arrays;
         # `[()]` turns 0-d results (single pair) into scalars and leaves arrays as they are.
         return np.minimum(np.maximum(i, 0), rows - 1)[()], np.minimum(np.maximum(j, 0), cols - 1)[()]
+
+    def cell(self, xy: tuple[float, float]) -> tuple[int, int]:
+        """:meth:`world_to_pixel` of one (x, y) pair as Python ints, without numpy (for per-call hot paths)."""
+        rows, cols = self.shape
+        ppm = self.pixels_per_metre
+        i = min(max(math.floor(rows / 2 - xy[1] * ppm), 0), rows - 1)
+        j = min(max(math.floor(cols / 2 + xy[0] * ppm), 0), cols - 1)
+        return i, j
 
     def pixel_to_world(self, i: np.ndarray | int, j: np.ndarray | int) -> np.ndarray:
         """World xy (..., 2) of the centres of cells (i, j)."""

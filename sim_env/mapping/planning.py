@@ -85,8 +85,8 @@ def simplify_pixel_path(dense: np.ndarray, free: np.ndarray) -> np.ndarray:
     simplified = simplified.reshape(-1, 2)
     # The simplified vertices are a subsequence of the (self-avoiding) dense path: recover their indices.
     cols = free.shape[1]
-    dense_lin = dense[:, 0] * cols + dense[:, 1]
-    kept_idx = np.flatnonzero(np.isin(dense_lin, simplified[:, 0] * cols + simplified[:, 1]))
+    position = {cell: k for k, cell in enumerate((dense[:, 0] * cols + dense[:, 1]).tolist())}
+    kept_idx = sorted({position[cell] for cell in (simplified[:, 0] * cols + simplified[:, 1]).tolist()})
     pieces = [dense[kept_idx[:1]]]
     for a, b in pairwise(kept_idx):
         if segment_is_free(free, dense[a], dense[b]):
@@ -138,8 +138,13 @@ class PathPlanner:
 
     def snap(self, xy: XY) -> tuple[int, int]:
         """Pixel (i, j) of the free c-space cell nearest to the cell holding xy."""
-        i, j = self.snap_many(xy)
-        return int(i), int(j)
+        # One point, several times a decision: Python ints throughout, as world_to_pixel converts them.
+        i, j = self.grid.cell(xy if isinstance(xy, tuple) else (float(xy[0]), float(xy[1])))
+        if self._nearest is None:
+            if self._free[i, j]:  # a free cell is its own nearest: no transform needed (the usual case)
+                return i, j
+            self._nearest_free()
+        return int(self._nearest[0, i, j]), int(self._nearest[1, i, j])
 
     def snap_many(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`snap`: (i, j) index arrays of the nearest free cells of points (..., 2)."""
@@ -147,11 +152,14 @@ class PathPlanner:
         if self._nearest is None:
             if np.all(self._free[i, j]):  # a free cell is its own nearest: no transform needed (the usual case)
                 return i, j
-            if not self._free.any():
-                raise NoFreeSpaceError("the configuration space has no free cell")
-            # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
-            self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
+            self._nearest_free()
         return self._nearest[0, i, j], self._nearest[1, i, j]
+
+    def _nearest_free(self) -> None:
+        if not self._free.any():
+            raise NoFreeSpaceError("the configuration space has no free cell")
+        # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
+        self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
 
     def distances_to(self, source_xy: XY, points: np.ndarray) -> np.ndarray:
         """Shortest-path metres from the snapped source to each snapped point (n, 2); inf when unreachable."""

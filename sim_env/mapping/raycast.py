@@ -81,6 +81,15 @@ def polygon_edges(polygon: np.ndarray) -> np.ndarray:
     return np.stack([polygon, np.roll(polygon, -1, axis=0)], axis=1)
 
 
+def polygons_edges(polygons: list[np.ndarray]) -> np.ndarray:
+    """The edges of several closed polygons at once, in order: ``concatenate([polygon_edges(p) ...])``."""
+    points = np.concatenate(polygons).astype(np.float64, copy=False)
+    sizes = np.array([len(p) for p in polygons])
+    following = np.arange(1, len(points) + 1)
+    following[np.cumsum(sizes) - 1] = np.cumsum(sizes) - sizes  # each polygon's last vertex closes on its first
+    return np.stack([points, points[following]], axis=1)
+
+
 def exact_faces(segments: np.ndarray, ex: float, ey: float, ux: np.ndarray, uy: np.ndarray, estimate: np.ndarray,
                 tolerance: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Refine face distances along rays from (ex, ey) to the nearest outline edge within ``tolerance`` of the
@@ -226,7 +235,8 @@ class RaycastCamera:
         parts = [self._static_segments[1]]
         if len(squares):
             parts.append(np.stack([squares, np.roll(squares, -1, axis=1)], axis=2).reshape(-1, 2, 2))
-        parts += [polygon_edges(p) for p, _ in profiles]
+        if profiles:
+            parts.append(polygons_edges([p for p, _ in profiles]))
         return np.concatenate(parts)
 
     # -- per capture ----------------------------------------------------------------------------------------
