@@ -1,4 +1,4 @@
-"""The compiled frame-to-cells pass equals the numpy expressions of the rendered camera, bit for bit."""
+"""The compiled and batched cell passes equal the numpy expressions they replaced, bit for bit."""
 
 import numpy as np
 import pybullet as p
@@ -60,3 +60,28 @@ def test_frame_cells_match_the_numpy_path_on_rendered_frames(layout):
         assert seen > 5000
     finally:
         env.close()
+
+
+def test_points_to_cells_equals_world_to_pixel():
+    from sim_env.mapping.cells import points_to_cells
+    from sim_env.mapping.grid import MapGrid
+
+    grid = MapGrid(1.0, 0.5)
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-2.0, 2.0, size=(5000, 2))  # some beyond the array: clipped as world_to_pixel clips
+    i, j = grid.world_to_pixel(points)
+    rows, cols = grid.shape
+    np.testing.assert_array_equal(points_to_cells(points, rows, cols, float(grid.pixels_per_metre)), i * cols + j)
+
+
+def test_fill_points_of_many_polygons_equal_those_of_each():
+    from sim_env.mapping.grid import MapGrid
+    from sim_env.mapping.raster import to_cv_fill_points, to_cv_fill_points_many
+
+    grid = MapGrid(1.0, 1.0, 288)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        polygons = [rng.uniform(-0.5, 0.5, size=(int(rng.integers(3, 9)), 2)) for _ in range(int(rng.integers(1, 6)))]
+        points, starts = to_cv_fill_points_many(grid, polygons)
+        for poly, part in zip(polygons, np.split(points, starts[1:]), strict=True):
+            np.testing.assert_array_equal(part, to_cv_fill_points(grid, poly))

@@ -10,12 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import pairwise
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
 
-from sim_env.mapping.cells import frame_cells
+from sim_env.mapping.cells import frame_cells, points_to_cells
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
 from sim_env.robots.spec import BACKPACK_OFFSET, HEIGHT, TOP_LENGTH
 
@@ -113,14 +114,13 @@ class LayeredCapture:
     def layers(self, grid) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         if not len(self.points):
             return []
-        i, j = grid.world_to_pixel(self.points)
-        cells = i * grid.shape[1] + j
-        out = []
-        for k, (start, stop) in enumerate(zip(self.bounds[:-1].tolist(), self.bounds[1:].tolist(), strict=True)):
-            if stop > start:
-                n = stop - start
-                out.append((cells[start:stop], np.full(n, self.values[k], np.float32), np.full(n, self.obstacle[k])))
-        return out
+        rows, cols = grid.shape
+        cells = points_to_cells(self.points, rows, cols, float(grid.pixels_per_metre))
+        counts = np.diff(self.bounds)
+        values = np.repeat(self.values.astype(np.float32, copy=False), counts)
+        obstacle = np.repeat(self.obstacle, counts)
+        bounds = self.bounds.tolist()
+        return [(cells[a:b], values[a:b], obstacle[a:b]) for a, b in pairwise(bounds) if b > a]
 
 
 class ClassTable:

@@ -79,3 +79,17 @@ def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_v
             obstacle[m] = pixel_obstacle[k]
             m += 1
     return cells, values, obstacle
+
+
+@njit(cache=True, nogil=True)
+def points_to_cells(points, rows, cols, ppm):
+    """Flat map cells (N,) of world points (N, 2): :meth:`MapGrid.world_to_pixel` (float64 arithmetic, clipped to
+    the array) in one pass, without its numpy temporaries."""
+    half_rows = rows / 2
+    half_cols = cols / 2
+    out = np.empty(len(points), np.int64)
+    for n in range(len(points)):
+        i = min(max(math.floor(half_rows - np.float64(points[n, 1]) * ppm), 0), rows - 1)
+        j = min(max(math.floor(half_cols + np.float64(points[n, 0]) * ppm), 0), cols - 1)
+        out[n] = i * cols + j
+    return out

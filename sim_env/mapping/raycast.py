@@ -27,7 +27,7 @@ from sim_env.mapping import viewshed
 from sim_env.mapping.camera import UNKNOWN, CameraSpec, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
-from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons, to_cv_fill_points
+from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons, to_cv_fill_points_many
 from sim_env.robots.spec import (
     BACKPACK_OFFSET,
     BACKPACK_RADIUS,
@@ -275,19 +275,19 @@ class RaycastCamera:
         grid = self.scene_grid(sim)
         static = self._static_codes(sim)
         work = self._work
+        shapes = [*squares, *(poly for poly, _ in profiles)]
+        if not shapes:
+            return work, []
+        codes = [CODE_OBJECT] * len(squares) + [code for _, code in profiles]
+        points, starts = to_cv_fill_points_many(grid, shapes)
+        polygons = np.split(points, starts[1:])
         # One fillPoly per polygon: a single call over several leaves their overlaps unfilled (even-odd rule).
-        polygons = list(to_cv_fill_points(grid, squares)) if len(squares) else []
-        codes = [CODE_OBJECT] * len(polygons)
-        for poly, code in profiles:
-            polygons.append(to_cv_fill_points(grid, poly))
-            codes.append(code)
         for pts, code in zip(polygons, codes, strict=True):
             cv2.fillPoly(work, [pts], code, cv2.LINE_8, SHIFT)
         # The pixel boxes (first row, last row, first column, last column) to restore afterwards.
-        if not polygons:
-            return work, []
         rows, cols = static.shape
-        corners = np.array([[pts.min(axis=0), pts.max(axis=0)] for pts in polygons]).reshape(-1, 4) >> SHIFT
+        low, high = np.minimum.reduceat(points, starts, axis=0), np.maximum.reduceat(points, starts, axis=0)
+        corners = np.concatenate([low, high], axis=1) >> SHIFT
         corners += (-1, -1, 2, 2)
         np.clip(corners, 0, (cols, rows, cols, rows), out=corners)
         boxes = corners[:, [1, 3, 0, 2]].tolist()
