@@ -345,3 +345,23 @@ def test_grid_search_distances_equal_scipys_dijkstra_bit_for_bit():
             step = math.sqrt(2) if ui != vi and uj != vj else 1.0
             assert flat[u] + step == flat[v]
         assert np.all(pred[~np.isfinite(flat)] == NO_PREDECESSOR)
+
+
+def test_snapping_in_the_room_matches_the_whole_grid_transform():
+    from scipy.ndimage import distance_transform_edt
+
+    rng = np.random.default_rng(3)
+    for grid in (SMALL, LARGE):
+        for _ in range(20):
+            occupancy = (rng.random(grid.shape) > rng.uniform(0.97, 0.995)).astype(np.uint8)
+            planner = PathPlanner(grid, occupancy, LIFT_RADIUS)
+            nearest = distance_transform_edt(~planner.free, return_distances=False, return_indices=True)
+            xy = rng.uniform(-0.5, 0.5, size=(300, 2)) * (grid.room_length, grid.room_width)
+            i, j = grid.world_to_pixel(xy)
+            si, sj = planner.snap_many(xy)
+            np.testing.assert_array_equal(si, nearest[0, i, j])
+            np.testing.assert_array_equal(sj, nearest[1, i, j])
+            assert planner.snap(tuple(xy[0])) == (nearest[0, i[0], j[0]], nearest[1, i[0], j[0]])
+            outside = np.array([[2.0, 2.0], [-1.5, 0.1]])  # beyond the room: the whole grid's transform
+            oi, oj = grid.world_to_pixel(outside)
+            np.testing.assert_array_equal(planner.snap_many(outside)[0], nearest[0, oi, oj])

@@ -121,6 +121,7 @@ class PathPlanner:
         self._thin_free.setflags(write=False)
         self._region = grid.room_slice
         self._nearest: np.ndarray | None = None
+        self._nearest_in_region: np.ndarray | None = None
         # Bounded LRU: a long episode asks for thousands of distinct sources (one per decision); frequently used
         # sources such as the receptacle stay, the rest are evicted so memory stays flat.
         self._cache: OrderedDict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -140,26 +141,40 @@ class PathPlanner:
         """Pixel (i, j) of the free c-space cell nearest to the cell holding xy."""
         # One point, several times a decision: Python ints throughout, as world_to_pixel converts them.
         i, j = self.grid.cell(xy if isinstance(xy, tuple) else (float(xy[0]), float(xy[1])))
-        if self._nearest is None:
-            if self._free[i, j]:  # a free cell is its own nearest: no transform needed (the usual case)
-                return i, j
-            self._nearest_free()
-        return int(self._nearest[0, i, j]), int(self._nearest[1, i, j])
+        if self._free[i, j]:  # a free cell is its own nearest (the usual case)
+            return i, j
+        ni, nj = self._nearest_of(np.intp(i), np.intp(j))
+        return int(ni), int(nj)
 
     def snap_many(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`snap`: (i, j) index arrays of the nearest free cells of points (..., 2)."""
         i, j = self.grid.world_to_pixel(xy)
-        if self._nearest is None:
-            if np.all(self._free[i, j]):  # a free cell is its own nearest: no transform needed (the usual case)
-                return i, j
-            self._nearest_free()
-        return self._nearest[0, i, j], self._nearest[1, i, j]
+        if np.all(self._free[i, j]):  # no transform needed
+            return i, j
+        return self._nearest_of(i, j)
 
-    def _nearest_free(self) -> None:
+    def _nearest_of(self, i, j):
+        """The nearest free cells of cells (i, j), from a Euclidean distance transform computed once per planner.
+
+        Every free cell lies in the room region, so cells inside it take the transform of the region alone (about
+        a quarter of the grid, and the same indices as over the whole grid); only cells outside need the whole.
+        """
         if not self._free.any():
             raise NoFreeSpaceError("the configuration space has no free cell")
-        # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
-        self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
+        rows, cols = self._region
+        inside = (i >= rows.start) & (i < rows.stop) & (j >= cols.start) & (j < cols.stop)
+        if np.all(inside):
+            if self._nearest_in_region is None:
+                # Indices of the nearest zero of ~free, i.e. of the nearest free cell, for every pixel.
+                nearest = distance_transform_edt(~self._free[self._region], return_distances=False,
+                                                 return_indices=True)  # fmt: skip
+                self._nearest_in_region = nearest + np.array([rows.start, cols.start])[:, None, None]
+            nearest, i, j = self._nearest_in_region, i - rows.start, j - cols.start
+        else:
+            if self._nearest is None:
+                self._nearest = distance_transform_edt(~self._free, return_distances=False, return_indices=True)
+            nearest = self._nearest
+        return nearest[0, i, j], nearest[1, i, j]
 
     def distances_to(self, source_xy: XY, points: np.ndarray) -> np.ndarray:
         """Shortest-path metres from the snapped source to each snapped point (n, 2); inf when unreachable."""
