@@ -290,7 +290,8 @@ class Simulation:
         if not self.has_receptacle or not robot.type.earns_partial_rewards:
             return np.zeros(len(before))
         planner = self.planner_for(robot)
-        d0, d1 = np.split(planner.distances_to(self.layout.receptacle, np.concatenate([before, after])), 2)
+        distances = planner.distances_to(self.layout.receptacle, np.concatenate([before, after]))
+        d0, d1 = distances[: len(before)], distances[len(before) :]
         # Deliberate fix: the reference's -1/96 m for unreachable cells made spurious partial rewards.
         return np.where(np.isfinite(d0) & np.isfinite(d1), d0 - d1, 0.0)
 

@@ -280,7 +280,8 @@ class RaycastCamera:
             return work, []
         codes = [CODE_OBJECT] * len(squares) + [code for _, code in profiles]
         points, starts = to_cv_fill_points_many(grid, shapes)
-        polygons = np.split(points, starts[1:])
+        ends = [*starts[1:].tolist(), len(points)]
+        polygons = [points[a:b] for a, b in zip(starts.tolist(), ends, strict=True)]
         # One fillPoly per polygon: a single call over several leaves their overlaps unfilled (even-odd rule).
         for pts, code in zip(polygons, codes, strict=True):
             cv2.fillPoly(work, [pts], code, cv2.LINE_8, SHIFT)

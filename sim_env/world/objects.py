@@ -17,6 +17,11 @@ class ObjectStatus(IntEnum):
     REMOVED = 2
 
 
+# Plain ints: comparing an int8 array with an IntEnum member takes about three times as long.
+_AVAILABLE = int(ObjectStatus.AVAILABLE)
+_REMOVED = int(ObjectStatus.REMOVED)
+
+
 class ObjectSet:
     """Object bodies in creation order and their status."""
 
@@ -30,18 +35,18 @@ class ObjectSet:
         return len(self.ids)
 
     def available(self) -> np.ndarray:
-        return np.flatnonzero(self.status == ObjectStatus.AVAILABLE)
+        return np.flatnonzero(self.status == _AVAILABLE)
 
     @property
     def num_removed(self) -> int:
-        return int(np.count_nonzero(self.status == ObjectStatus.REMOVED))
+        return int(np.count_nonzero(self.status == _REMOVED))
 
     def poses(self, indices: np.ndarray | None = None) -> np.ndarray:
         """(n, 4) array of x, y, z, yaw."""
         cid = self.world.client
         ids = self.ids
         rows = []
-        for k in range(len(ids)) if indices is None else indices:
+        for k in range(len(ids)) if indices is None else np.asarray(indices).tolist():
             (x, y, z), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(ids[k], physicsClientId=cid)
             rows.append((x, y, z, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))))
         return np.array(rows, dtype=np.float64).reshape(-1, 4)
