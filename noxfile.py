@@ -59,6 +59,13 @@ def bench_env(session: nox.Session) -> None:
 
 
 @nox.session(python=PYTHON)
+def bench_paths(session: nox.Session) -> None:
+    """Shortest-path distance images: the planner's grid search against scipy and scikit-image."""
+    session.install("-e", ".")
+    session.run("python", "-m", "benchmarks.bench_paths", *session.posargs)
+
+
+@nox.session(python=PYTHON)
 def bench_learner(session: nox.Session) -> None:
     """Learner throughput and replay memory (benchmarks/results/bench_learner.json)."""
     _install_with_torch(session, ".[agents]")

@@ -1,9 +1,9 @@
 """Single-source shortest paths on the 8-connected grid of free cells (numba), for the planner's distance images.
 
 The planner asks for a whole distance image at every decision (the agent's own, and the receptacle's after each map
-change). scipy's ``csgraph.dijkstra`` needs the grid as a sparse graph: building it took 0.86 ms and the search
-0.8 ms on a 96 x 96 room here, and scikit-image's grid search (``MCP_Geometric``, the same edge lengths) 1.6 ms.
-This kernel searches the grid in place in about 0.2 ms.
+change). scipy's ``csgraph.dijkstra`` needs the grid as a sparse graph: on ``large_doors`` building it took 0.9 ms
+and the search 0.48 ms here, and scikit-image's grid search (``MCP_Geometric``, the same edge lengths) 1.25 ms. This
+kernel searches the grid in place in 0.16 ms (``python -m benchmarks.bench_paths``, every layout).
 
 It is Dijkstra's algorithm with a bucket queue of width 1 px. Every step is at least 1 px long, so a cell settled
 from the bucket [k, k + 1) can only improve cells in later buckets: when a bucket is reached, its cells' distances
