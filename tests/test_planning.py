@@ -365,3 +365,21 @@ def test_snapping_in_the_room_matches_the_whole_grid_transform():
             outside = np.array([[2.0, 2.0], [-1.5, 0.1]])  # beyond the room: the whole grid's transform
             oi, oj = grid.world_to_pixel(outside)
             np.testing.assert_array_equal(planner.snap_many(outside)[0], nearest[0, oi, oj])
+
+
+def test_line_is_free_walks_skimages_line():
+    from sim_env.mapping.grid_search import line_is_free
+
+    rng = np.random.default_rng(4)
+    free = rng.random((40, 50)) > 0.08
+    for _ in range(3000):
+        r0, r1 = rng.integers(0, 40, size=2)
+        c0, c1 = rng.integers(0, 50, size=2)
+        assert line_is_free(free, r0, c0, r1, c1) == bool(free[line(r0, c0, r1, c1)].all())
+
+
+def test_segment_ends_outside_the_grid_are_rejected():
+    from sim_env.mapping.planning import segment_is_free
+
+    with pytest.raises(ValueError, match="inside the 4 x 4 grid"):
+        segment_is_free(np.ones((4, 4), bool), (0, 0), (4, 1))

@@ -85,3 +85,28 @@ def grid_shortest_paths(free: np.ndarray, source_i: int, source_j: int) -> tuple
             if pred[k] >= 0:
                 out_pred[i * w + j] = (pred[k] // width - 1) * w + pred[k] % width - 1
     return out_dist, out_pred
+
+
+@njit(cache=True, nogil=True)
+def line_is_free(free: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
+    """Whether every cell of ``skimage.draw.line(r0, c0, r1, c1)`` is free: the same Bresenham walk, without
+    allocating its coordinates. Both ends must lie inside ``free``."""
+    dr, dc = abs(r1 - r0), abs(c1 - c0)
+    sc = 1 if c1 - c0 > 0 else -1
+    sr = 1 if r1 - r0 > 0 else -1
+    steep = dr > dc
+    r, c = r0, c0
+    if steep:
+        r, c = c, r
+        dr, dc = dc, dr
+        sr, sc = sc, sr
+    d = 2 * dr - dc
+    for _ in range(dc):
+        if not (free[c, r] if steep else free[r, c]):
+            return False
+        while d >= 0:
+            r += sr
+            d -= 2 * dc
+        c += sc
+        d += 2 * dr
+    return bool(free[r1, c1])

@@ -15,13 +15,12 @@ from itertools import pairwise
 import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
-from skimage.draw import line
 from skimage.morphology import disk
 
 from sim_env.errors import SimEnvError
 
 from .grid import XY, MapGrid
-from .grid_search import grid_shortest_paths
+from .grid_search import grid_shortest_paths, line_is_free
 
 # Douglas-Peucker tolerance in pixels for simplifying the dense pixel path.
 SIMPLIFY_TOLERANCE_PX = 1.0
@@ -53,8 +52,10 @@ def segment_is_free(free: np.ndarray, start: tuple[int, int], end: tuple[int, in
     checked: a segment judged free then stays free whichever way it is rasterised later.
     """
     r0, c0, r1, c1 = int(start[0]), int(start[1]), int(end[0]), int(end[1])
-    forward, backward = line(r0, c0, r1, c1), line(r1, c1, r0, c0)
-    return bool(free[forward].all() and free[backward].all())
+    rows, cols = free.shape
+    if not (0 <= r0 < rows and 0 <= r1 < rows and 0 <= c0 < cols and 0 <= c1 < cols):
+        raise ValueError(f"segment ends {(r0, c0)} and {(r1, c1)} must lie inside the {rows} x {cols} grid")
+    return line_is_free(free, r0, c0, r1, c1) and line_is_free(free, r1, c1, r0, c0)
 
 
 def drop_redundant_vertices(vertices: np.ndarray, free: np.ndarray) -> np.ndarray:
