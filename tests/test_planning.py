@@ -297,30 +297,10 @@ def test_random_maps_give_free_simplified_paths():
         assert path_length(path) <= planner.distance(source, target) + sum(ends) + 1e-5
 
 
-def _scipy_grid_graph(free: np.ndarray):
-    """The reference: the 8-connected graph of the free cells as a scipy sparse matrix (lengths 1 and sqrt 2)."""
-    from scipy.sparse import coo_matrix
-
-    h, w = free.shape
-    rows, cols, lengths = [], [], []
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            if di == dj == 0:
-                continue
-            src = free[max(0, -di) : h - max(0, di), max(0, -dj) : w - max(0, dj)]
-            dst = free[max(0, di) : h - max(0, -di) or None, max(0, dj) : w - max(0, -dj) or None]
-            i, j = np.nonzero(src & dst)
-            i, j = i + max(0, -di), j + max(0, -dj)
-            rows.append(i * w + j)
-            cols.append((i + di) * w + j + dj)
-            lengths.append(np.full(len(i), math.sqrt(2) if di and dj else 1.0))
-    n = h * w
-    return coo_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
-
-
 def test_grid_search_distances_equal_scipys_dijkstra_bit_for_bit():
     from scipy.sparse.csgraph import dijkstra
 
+    from benchmarks.bench_paths import grid_graph  # the planner's graph as scipy needs it
     from sim_env.mapping.grid_search import NO_PREDECESSOR, grid_shortest_paths
 
     rng = np.random.default_rng(0)
@@ -331,7 +311,7 @@ def test_grid_search_distances_equal_scipys_dijkstra_bit_for_bit():
             continue
         source = int(rng.choice(np.flatnonzero(free)))
         dist, pred = grid_shortest_paths(free, source // w, source % w)
-        expected = dijkstra(_scipy_grid_graph(free), directed=True, indices=source)
+        expected = dijkstra(grid_graph(free), directed=True, indices=source)
         np.testing.assert_array_equal(dist.ravel(), expected)
         # Every predecessor is a free neighbour one exact step closer to the source.
         flat = dist.ravel()
