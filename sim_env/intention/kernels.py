@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from sim_env.mapping.bresenham import line_cell, line_start, line_step
+
 
 @njit(cache=True, nogil=True)
 def _write(image, r, c, value):
@@ -38,26 +40,11 @@ def draw_path(image, pixels, values_at_vertices, constant, use_constant):
         start, stop = values_at_vertices[k], values_at_vertices[k + 1]
         step = (stop - start) / (count - 1) if count > 1 else 0.0
         # Bresenham as in skimage.draw.line: iterate along the major axis.
-        sc = 1 if c1 - c0 > 0 else -1
-        sr = 1 if r1 - r0 > 0 else -1
-        steep = dr > dc
-        r, c = r0, c0
-        if steep:
-            r, c = c, r
-            dr, dc = dc, dr
-            sr, sc = sc, sr
-        d = 2 * dr - dc
+        r, c, d, dr, dc, sr, sc, steep = line_start(r0, c0, r1, c1)
         for i in range(dc):
             if i < keep:
-                value = constant if use_constant else i * step + start
-                if steep:
-                    _write(image, c, r, value)
-                else:
-                    _write(image, r, c, value)
-            while d >= 0:
-                r += sr
-                d -= 2 * dc
-            c += sc
-            d += 2 * dr
+                row, col = line_cell(r, c, steep)
+                _write(image, row, col, constant if use_constant else i * step + start)
+            r, c, d = line_step(r, c, d, dr, dc, sr, sc)
         if dc < keep:  # the segment's end pixel, exactly its end value (as linspace's endpoint)
             _write(image, r1, c1, constant if use_constant else stop)

@@ -20,6 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
+from sim_env.mapping.bresenham import line_cell, line_start, line_step
+
 NO_PREDECESSOR = -9999  # as scipy marks the source and unreachable cells
 
 
@@ -91,22 +93,10 @@ def grid_shortest_paths(free: np.ndarray, source_i: int, source_j: int) -> tuple
 def line_is_free(free: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
     """Whether every cell of ``skimage.draw.line(r0, c0, r1, c1)`` is free: the same Bresenham walk, without
     allocating its coordinates. Both ends must lie inside ``free``."""
-    dr, dc = abs(r1 - r0), abs(c1 - c0)
-    sc = 1 if c1 - c0 > 0 else -1
-    sr = 1 if r1 - r0 > 0 else -1
-    steep = dr > dc
-    r, c = r0, c0
-    if steep:
-        r, c = c, r
-        dr, dc = dc, dr
-        sr, sc = sc, sr
-    d = 2 * dr - dc
+    r, c, d, dr, dc, sr, sc, steep = line_start(r0, c0, r1, c1)
     for _ in range(dc):
-        if not (free[c, r] if steep else free[r, c]):
+        row, col = line_cell(r, c, steep)
+        if not free[row, col]:
             return False
-        while d >= 0:
-            r += sr
-            d -= 2 * dc
-        c += sc
-        d += 2 * dr
+        r, c, d = line_step(r, c, d, dr, dc, sr, sc)
     return bool(free[r1, c1])
