@@ -58,14 +58,16 @@ class World:
 
     # -- construction ----------------------------------------------------------------------------------------
     def _box(self, center: tuple[float, float, float], half: tuple[float, float, float], color, mass: float = 0.0,
-             yaw: float = 0.0, collision: bool = True, tiled: bool = False) -> int:  # fmt: skip
-        """A box body; ``tiled`` draws it as a tiled mesh of the same faces (cheaper to render when it is large)."""
+             yaw: float = 0.0, collision: bool = True, tiled: bool = False, visual_half=None,
+             visual_offset=(0.0, 0.0, 0.0)) -> int:  # fmt: skip
+        """A box body; ``tiled`` draws it as a tiled mesh (cheaper to render when it is large), of the box's faces or
+        of a box of ``visual_half`` at ``visual_offset`` from its centre."""
         cid = self.client
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid) if collision else -1
         if tiled:
-            path, scale = tiled_box_visual(half)
-            vis = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, rgbaColor=color,
-                                      physicsClientId=cid)  # fmt: skip
+            path, scale = tiled_box_visual(half if visual_half is None else visual_half)
+            vis = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, visualFramePosition=visual_offset,
+                                      rgbaColor=color, physicsClientId=cid)  # fmt: skip
         else:
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=color, physicsClientId=cid)
         return p.createMultiBody(mass, col, vis, center, yaw_quaternion(yaw), physicsClientId=cid)
@@ -84,37 +86,31 @@ class World:
                                   visualFramePosition=(0.0, 0.0, hz), physicsClientId=cid)  # fmt: skip
         return p.createMultiBody(0, col, vis, (0.0, 0.0, -hz), physicsClientId=cid)
 
-    def _wall(self, box) -> int:
+    def _wall(self, box, room_half: tuple[float, float]) -> int:
         """An outer wall: its whole box for contacts, drawn as a thin slab behind its inner face.
 
         Cameras inside the room see only the inner face; the 1.4 m of wall behind it would still be rasterised.
         """
-        cid = self.client
         (cx, cy), (sx, sy) = box.center, box.size
-        half = (sx / 2, sy / 2, WALL_HEIGHT / 2)
         axis = 0 if abs(cx) > abs(cy) else 1  # the wall's thickness runs along the axis pointing out of the room
-        outward = math.copysign(1.0, (cx, cy)[axis])
-        visual_half = [sx / 2, sy / 2, WALL_HEIGHT / 2]
-        offset = [0.0, 0.0, 0.0]
-        visual_half[axis] = WALL_VISUAL_DEPTH / 2
-        offset[axis] = outward * (WALL_VISUAL_DEPTH - (sx, sy)[axis]) / 2  # the slab's inner face on the wall's
         other = 1 - axis
-        visual_half[other] = min(visual_half[other], self._room_half[other] + WALL_VISUAL_DEPTH)
-        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-        path, scale = tiled_box_visual(visual_half)
-        vis = p.createVisualShape(p.GEOM_MESH, fileName=path, meshScale=scale, visualFramePosition=offset,
-                                  rgbaColor=OBSTACLE_COLOR, physicsClientId=cid)  # fmt: skip
-        return p.createMultiBody(0, col, vis, (cx, cy, WALL_HEIGHT / 2), physicsClientId=cid)
+        visual_half = [sx / 2, sy / 2, WALL_HEIGHT / 2]
+        visual_half[axis] = WALL_VISUAL_DEPTH / 2
+        visual_half[other] = min(visual_half[other], room_half[other] + WALL_VISUAL_DEPTH)
+        offset = [0.0, 0.0, 0.0]
+        # The slab's inner face on the wall's.
+        offset[axis] = math.copysign(1.0, (cx, cy)[axis]) * (WALL_VISUAL_DEPTH - (sx, sy)[axis]) / 2
+        return self._box((cx, cy, WALL_HEIGHT / 2), (sx / 2, sy / 2, WALL_HEIGHT / 2), OBSTACLE_COLOR, tiled=True,
+                         visual_half=visual_half, visual_offset=offset)  # fmt: skip
 
     def build_room(self, layout: LayoutGeometry) -> None:
         """Floor, walls, dividers, rounded corners and the (visual-only) receptacle."""
         cid = self.client
         length, width = layout.room_length, layout.room_width
-        self._room_half = (length / 2, width / 2)
         floor_half = ((length + 2 * WALL_THICKNESS) / 2, (width + 2 * WALL_THICKNESS) / 2, 5.0)
         self.floor_id = self._floor(floor_half, (length / 2 + FLOOR_VISUAL_MARGIN, width / 2 + FLOOR_VISUAL_MARGIN))
         for box in layout.walls():
-            self.obstacle_ids.add(self._wall(box))
+            self.obstacle_ids.add(self._wall(box, (length / 2, width / 2)))
         for box in layout.dividers:
             half = (box.size[0] / 2, box.size[1] / 2, WALL_HEIGHT / 2)
             self.obstacle_ids.add(self._box((*box.center, WALL_HEIGHT / 2), half, OBSTACLE_COLOR, tiled=True))
