@@ -167,7 +167,10 @@ def test_a_view_with_no_face_in_it_is_captured():
 
 
 def test_the_edges_of_several_polygons_at_once_equal_those_of_each():
-    from sim_env.mapping.raycast import polygon_edges, polygons_edges
+    from sim_env.mapping.raycast import polygons_edges
+
+    def polygon_edges(polygon):
+        return np.stack([polygon, np.roll(polygon, -1, axis=0)], axis=1)
 
     rng = np.random.default_rng(0)
     for _ in range(50):

@@ -75,14 +75,8 @@ MAX_RANGE = 1.18  # just beyond the farthest floor point within the 1 m far plan
 REACH_MARGIN = 0.01  # beyond the nearest-pixel lookups' reach (a scene pixel is 1.3 mm)
 
 
-def polygon_edges(polygon: np.ndarray) -> np.ndarray:
-    """(k, 2, 2) edges of a closed polygon (k, 2)."""
-    polygon = np.asarray(polygon, dtype=np.float64)
-    return np.stack([polygon, np.roll(polygon, -1, axis=0)], axis=1)
-
-
 def polygons_edges(polygons: list[np.ndarray]) -> np.ndarray:
-    """The edges of several closed polygons at once, in order: ``concatenate([polygon_edges(p) ...])``."""
+    """(S, 2, 2) edges of closed polygons (each (k, 2)), polygon after polygon, each from its vertex k to k + 1."""
     points = np.concatenate(polygons).astype(np.float64, copy=False)
     sizes = np.array([len(p) for p in polygons])
     following = np.arange(1, len(points) + 1)
@@ -231,13 +225,10 @@ class RaycastCamera:
         key = sim.layout  # the object itself: an id() could be reused by the next episode's layout
         if getattr(self, "_static_segments", (None,))[0] is not key:
             polys = sim.layout.obstacle_polygons(include_walls=True)
-            self._static_segments = (key, np.concatenate([polygon_edges(p) for p in polys]))
-        parts = [self._static_segments[1]]
-        if len(squares):
-            parts.append(np.stack([squares, np.roll(squares, -1, axis=1)], axis=2).reshape(-1, 2, 2))
-        if profiles:
-            parts.append(polygons_edges([p for p, _ in profiles]))
-        return np.concatenate(parts)
+            self._static_segments = (key, polygons_edges(polys))
+        static = self._static_segments[1]
+        moving = [*squares, *(p for p, _ in profiles)]
+        return np.concatenate([static, polygons_edges(moving)]) if moving else static
 
     # -- per capture ----------------------------------------------------------------------------------------
     def _dynamic_shapes(self, sim: Simulation, viewer: Robot, eye: tuple[float, float], heading: float):
