@@ -40,6 +40,16 @@ OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
 STREAMS = ("layout", "placement", "throw")
 
 
+class _Obstacle:
+    """The owner of every obstacle body in the contact lookup (a robot owns its own bodies)."""
+
+    def __repr__(self) -> str:
+        return "OBSTACLE"
+
+
+OBSTACLE = _Obstacle()
+
+
 @dataclass
 class StepOutcome:
     """What one decision event produced."""
@@ -86,7 +96,8 @@ class Simulation:
             self.world, [self.world.add_object(xy, yaw) for xy, yaw in zip(object_xy, yaws, strict=True)]
         )
         self.robots = []
-        self.body_owner: dict[int, Robot] = {}
+        # Who a body belongs to, for the per-tick contact check: obstacles, robots' bodies (and what they carry).
+        self._contact_owner: dict[int, Robot | _Obstacle] = dict.fromkeys(self.world.obstacle_ids, OBSTACLE)
         placed: list[tuple[float, float, float]] = []
         index = 0
         for group, ((_, count), rtype) in enumerate(zip(self.config.team, self.types, strict=True)):
@@ -96,7 +107,7 @@ class Simulation:
                 heading = float(self.placement_rng.uniform(-math.pi, math.pi))
                 robot = Robot(self, index, self.names[index], group, rtype, xy, heading)
                 for body in robot.body.bodies:
-                    self.body_owner[body] = robot
+                    self._contact_owner[body] = robot
                 self.robots.append(robot)
                 index += 1
         self._settle()
@@ -217,20 +228,36 @@ class Simulation:
         robot_xy = np.array([r.pose()[:2] for r in self.robots])
         closest = np.argmin(np.linalg.norm(xy[:, None, :] - robot_xy[None], axis=-1), axis=1)
         if start is not None:
-            start_row = {int(k): i for i, k in enumerate(tracked)}
-            for index in np.unique(closest):
-                robot = self.robots[int(index)]
-                if not robot.type.credited_for_nearby_objects:
-                    continue
-                rows = [i for i in np.flatnonzero(closest == index) if int(available[i]) in start_row]
-                if rows:
-                    before = start[[start_row[int(available[i])] for i in rows]]
-                    decrease = self.distance_decreases(robot, before, xy[rows]).sum()
-                    robot.rewards.add("partial", partial_reward(float(decrease), self.config.rewards))
+            self._credit_pushers(tracked, start, available, xy, closest)
         inside = in_receptacle(xy, self.layout.receptacle)
         for i in np.flatnonzero(inside):
             robot = self.robots[int(closest[i])]
             self.gather_object(int(available[i]), robot, rewarded=robot.type.credited_for_nearby_objects)
+
+    def _credit_pushers(self, tracked: np.ndarray, start: np.ndarray, available: np.ndarray, xy: np.ndarray,
+                        closest: np.ndarray) -> None:  # fmt: skip
+        """Partial rewards of the pushing robots: how much closer the objects nearest each got to the receptacle.
+
+        An object still in the map cell it started the decision in (resting objects jitter by micrometres) snaps to
+        the same cell at both ends, so its decrease is exactly 0 without looking anything up; only objects that
+        changed cells need the robot's shortest-path distances, which most decisions then never search for.
+        """
+        start_row = {int(k): i for i, k in enumerate(tracked)}
+        start_i, start_j = self.grid.world_to_pixel(start)
+        end_i, end_j = self.grid.world_to_pixel(xy)
+        for index in np.unique(closest):
+            robot = self.robots[int(index)]
+            if not robot.type.credited_for_nearby_objects:
+                continue
+            rows = [i for i in np.flatnonzero(closest == index) if int(available[i]) in start_row]
+            if not rows:
+                continue
+            origin = [start_row[int(available[i])] for i in rows]
+            changed = (start_i[origin] != end_i[rows]) | (start_j[origin] != end_j[rows])
+            decreases = np.zeros(len(rows))
+            if changed.any():
+                decreases[changed] = self.distance_decreases(robot, start[origin][changed], xy[rows][changed])
+            robot.rewards.add("partial", partial_reward(float(decreases.sum()), self.config.rewards))
 
     def place_object(self, k: int, xy: tuple[float, float], yaw: float = 0.0) -> None:
         """Put available object ``k`` on the floor at a pose (for scenarios and tests)."""
@@ -339,39 +366,38 @@ class Simulation:
         return (x + forward * math.cos(heading), y + forward * math.sin(heading), z)
 
     def register_robot_body(self, body: int, robot: Robot) -> None:
-        self.body_owner[body] = robot
+        """Count ``body`` (an object being carried) as part of ``robot`` in contact checks."""
+        self._contact_owner[body] = robot
 
     def unregister_robot_body(self, body: int) -> None:
-        self.body_owner.pop(body, None)
+        if self._contact_owner.get(body) is not OBSTACLE:
+            self._contact_owner.pop(body, None)
 
     def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
         """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).
 
         A cheap broadphase query around the robot finds the obstacles and other robots' bodies that could touch
         it; only those pairs are asked for contact points (the floor's many contacts are never read). This runs
-        every tick for every moving robot, hence the direct pybullet calls.
+        every tick for every moving robot, hence the direct pybullet calls and the single dictionary lookup per
+        nearby body (obstacles map to ``OBSTACLE``, robots' bodies to their robot, the rest is absent).
         """
-        reach = robot.carry_reach if robot.carrying else robot.reach
+        reach = robot.carry_reach if robot.carried_object is not None else robot.reach
         cid = self.world.client
         near = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15), physicsClientId=cid)
         if not near:
             return False, False
-        obstacles = self.world.obstacle_ids
-        owner = self.body_owner
+        owner_of = self._contact_owner
         obstacle = other = False
         own = None
         for body, _ in near:
-            if body in obstacles:
-                is_obstacle = True
-            elif (o := owner.get(body)) is not None and o is not robot:
-                is_obstacle = False
-            else:
-                continue
+            owner = owner_of.get(body)
+            if owner is None or owner is robot or (obstacle if owner is OBSTACLE else other):
+                continue  # not touchable, its own, or a kind already found
             if own is None:
                 own = robot.collision_bodies
             for b in own:
                 if p.getContactPoints(b, body, physicsClientId=cid):
-                    if is_obstacle:
+                    if owner is OBSTACLE:
                         obstacle = True
                     else:
                         other = True

@@ -159,3 +159,39 @@ def test_objects_pushed_in_by_a_lifter_count_but_are_not_rewarded(scenario):
     assert sim.objects.status[0] == 2
     assert infos[robot.name]["team"]["objects_gathered"] == 1
     assert infos[robot.name]["reward_terms"]["success"] == 0.0
+
+
+def test_pushers_partial_rewards_equal_looking_up_every_object(monkeypatch):
+    """Objects still in their starting cell are skipped (decrease exactly 0): the rewards equal the full lookup."""
+    import sim_env
+    from benchmarks.bench_env import random_actions
+    from sim_env.core import Simulation
+
+    checked = {"calls": 0, "changed": 0}
+    original = Simulation._credit_pushers
+
+    def checked_credit(self, tracked, start, available, xy, closest):
+        before = {r.index: r.rewards.values["partial"] for r in self.robots}
+        original(self, tracked, start, available, xy, closest)
+        start_row = {int(k): i for i, k in enumerate(tracked)}
+        for index in np.unique(closest):
+            robot = self.robots[int(index)]
+            rows = [i for i in np.flatnonzero(closest == index) if int(available[i]) in start_row]
+            if not rows or not robot.type.credited_for_nearby_objects:
+                continue
+            origin = [start_row[int(available[i])] for i in rows]
+            full = self.distance_decreases(robot, start[origin], xy[rows]).sum()
+            expected = before[robot.index] + self.config.rewards.partial * float(full)
+            assert robot.rewards.values["partial"] == expected
+            checked["calls"] += 1
+            checked["changed"] += int(full != 0.0)
+
+    monkeypatch.setattr(Simulation, "_credit_pushers", checked_credit)
+    env = sim_env.parallel_env("pushing_4-small_divider-ours", partial_observations=True)
+    rng = np.random.default_rng(0)
+    _, infos = env.reset(seed=0)
+    for _ in range(120):
+        _, _, _, _, infos = env.step(random_actions(env, infos, rng))
+        if not env.agents:
+            _, infos = env.reset()
+    assert checked["calls"] > 50 and checked["changed"] > 5  # the rollout exercised both cases

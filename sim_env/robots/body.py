@@ -66,6 +66,8 @@ class RobotBody:
                 self.body_id, -1, self.hooks_id, -1, p.JOINT_FIXED, (0, 0, 0),
                 (self.hooks_offset, 0, HOOKS_HALF[2] + 0.001), (0, 0, 0), physicsClientId=cid,
             )  # fmt: skip
+        self.bodies: tuple[int, ...] = (self.body_id,) if self.hooks_id is None else (self.body_id, self.hooks_id)
+        """The robot's own bodies (base, and the end-effector body when it has one)."""
 
     def teleport(self, xy: tuple[float, float], heading: float) -> None:
         """Reset the pose of the base (and the end-effector body) and move the drive target along."""
@@ -87,7 +89,3 @@ class RobotBody:
         half = 0.5 * heading
         p.changeConstraint(self.constraint_id, (x, y, 0.0), (0.0, 0.0, math.sin(half), math.cos(half)),
                            CONSTRAINT_MAX_FORCE, physicsClientId=self._client)  # fmt: skip
-
-    @property
-    def bodies(self) -> tuple[int, ...]:
-        return (self.body_id,) if self.hooks_id is None else (self.body_id, self.hooks_id)

@@ -73,6 +73,7 @@ class MotionController:
     def __init__(self, body, collision_check):
         self.body = body
         self._collision_check = collision_check  # (x, y) -> (obstacle: bool, robot: bool)
+        self._pose, self._drive_to = body.pose, body.drive_to  # bound once: both run every tick
         self.plan: Plan | None = None
 
     def start(self, plan: Plan) -> None:
@@ -92,12 +93,12 @@ class MotionController:
     def tick(self) -> EndReason | None:
         """Advance one physics tick; returns why the move ended, or None while it goes on."""
         self.ticks += 1
-        x, y, h = self.body.pose()
+        x, y, h = self._pose()
         prev = self.prev
         self.prev = (x, y, h)
         if prev is not None:
             driving = math.hypot(x - prev[0], y - prev[1]) > MOVED_THRESHOLD
-            turning = abs(wrap_angle(h - prev[2])) > TURNED_THRESHOLD
+            turning = abs((h - prev[2] + math.pi) % TWO_PI - math.pi) > TURNED_THRESHOLD  # wrap_angle, inlined
             self.turn_streak = self.turn_streak + 1 if turning else 0
             not_moving = (not driving and not turning) or self.turn_streak > MAX_TURN_STREAK
             # Contacts in the first 5 mm are ignored so a robot can turn away from a wall it starts against.
@@ -122,19 +123,19 @@ class MotionController:
         wh = self._headings[self.index]
         err = (wh - h + math.pi) % TWO_PI - math.pi
         if err > TURN_STEP or err < -TURN_STEP:
-            self.body.drive_to(x, y, h + (TURN_STEP if err > 0 else -TURN_STEP))
+            self._drive_to(x, y, h + (TURN_STEP if err > 0 else -TURN_STEP))
             return
         dx, dy = wx - x, wy - y
         dist = math.hypot(dx, dy)
         if dist < WAYPOINT_TOLERANCE:
-            self.body.drive_to(wx, wy, wh)
+            self._drive_to(wx, wy, wh)
             return
         tx, ty = self._target
         bearing = math.atan2(dy, dx)
         if math.hypot(tx - x, ty - y) < self._standoff:  # closer than the standoff: back up, still facing it
             bearing = (bearing + TWO_PI) % TWO_PI - math.pi
         step = DRIVE_STEP / dist
-        self.body.drive_to(x + dx * step, y + dy * step, bearing)
+        self._drive_to(x + dx * step, y + dy * step, bearing)
 
     def distance_to_final(self) -> float:
         x, y, _ = self.body.pose()

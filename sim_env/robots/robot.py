@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from enum import Enum
 from typing import TYPE_CHECKING
@@ -30,6 +31,9 @@ class RobotState(str, Enum):
     MANIPULATING = "manipulating"
 
 
+_MOVING, _IDLE = RobotState.MOVING, RobotState.IDLE  # module constants for the per-tick path
+
+
 class Robot:
     """A robot of a registered type, driven through macro-actions by the simulation."""
 
@@ -45,7 +49,8 @@ class Robot:
         self.reach = rtype.spec.radius + CONTACT_MARGIN
         self.carry_reach = CARRY_REACH + CONTACT_MARGIN
         self.body = RobotBody(sim.world, rtype.spec, xy, heading)
-        self.controller = MotionController(self.body, self._check_collisions)
+        # The contact check runs every tick: bound straight to the simulation's, without a frame of our own.
+        self.controller = MotionController(self.body, functools.partial(sim.classify_contacts, self))
         self.state = RobotState.IDLE
         self.channel = 0
         self.plan: Plan | None = None
@@ -66,10 +71,9 @@ class Robot:
     # -- bodies ----------------------------------------------------------------------------------------------
     @property
     def collision_bodies(self) -> tuple[int, ...]:
-        bodies = self.body.bodies
-        if self.carried_object is not None:
-            bodies = (*bodies, self.sim.objects.ids[self.carried_object])
-        return bodies
+        if self.carried_object is None:
+            return self.body.bodies
+        return (*self.body.bodies, self.sim.objects.ids[self.carried_object])
 
     @property
     def carrying(self) -> bool:
@@ -77,9 +81,6 @@ class Robot:
 
     def pose(self) -> tuple[float, float, float]:
         return self.body.pose()
-
-    def _check_collisions(self, x: float, y: float) -> tuple[bool, bool]:
-        return self.sim.classify_contacts(self, x, y)
 
     # -- macro-actions ---------------------------------------------------------------------------------------
     def begin(self, channel: int, row: int, col: int) -> None:
@@ -110,16 +111,17 @@ class Robot:
         self.ticks_since_decision += 1
         if self.action_ticks % MAP_CAPTURE_PERIOD == 0:
             self.sim.on_periodic_capture(self)
-        if self.state is RobotState.MOVING:
+        state = self.state
+        if state is _MOVING:
             reason = self.controller.tick()
             if reason is not None:
                 self._end_move(reason)
-        elif self.state is RobotState.MANIPULATING:
+        elif state is RobotState.MANIPULATING:
             self.manipulation_ticks -= 1
             if self.manipulation_ticks <= 0:
                 self.type.on_manipulation_done(self, self.sim)
                 self.state = RobotState.IDLE
-        return self.state is not RobotState.IDLE
+        return self.state is not _IDLE
 
     def _end_move(self, reason: EndReason) -> None:
         weights = self.sim.config.rewards
