@@ -242,21 +242,24 @@ class Simulation:
         the same cell at both ends, so its decrease is exactly 0 without looking anything up; only objects that
         changed cells need the robot's shortest-path distances, which most decisions then never search for.
         """
-        start_row = {int(k): i for i, k in enumerate(tracked)}
-        start_i, start_j = self.grid.world_to_pixel(start)
+        row_of = np.full(len(self.objects), -1)
+        row_of[tracked] = np.arange(len(tracked))
+        origin = row_of[available]  # each object's row in ``start``; -1: not available when the decision began
+        known = origin >= 0
+        if not known.any():
+            return
+        start_i, start_j = self.grid.world_to_pixel(start[origin])
         end_i, end_j = self.grid.world_to_pixel(xy)
-        for index in np.unique(closest):
+        changed = known & ((start_i != end_i) | (start_j != end_j))
+        # Adding a decrease of exactly 0 changes no accumulated reward, so robots with no changed object are skipped.
+        for index in np.unique(closest[changed]):
             robot = self.robots[int(index)]
             if not robot.type.credited_for_nearby_objects:
                 continue
-            rows = [i for i in np.flatnonzero(closest == index) if int(available[i]) in start_row]
-            if not rows:
-                continue
-            origin = [start_row[int(available[i])] for i in rows]
-            changed = (start_i[origin] != end_i[rows]) | (start_j[origin] != end_j[rows])
-            decreases = np.zeros(len(rows))
-            if changed.any():
-                decreases[changed] = self.distance_decreases(robot, start[origin][changed], xy[rows][changed])
+            rows = np.flatnonzero((closest == index) & known)
+            moved = changed[rows]
+            decreases = np.zeros(len(rows))  # the unchanged objects' exact zeros keep the sum's order
+            decreases[moved] = self.distance_decreases(robot, start[origin[rows[moved]]], xy[rows[moved]])
             robot.rewards.add("partial", partial_reward(float(decreases.sum()), self.config.rewards))
 
     def place_object(self, k: int, xy: tuple[float, float], yaw: float = 0.0) -> None:

@@ -363,3 +363,52 @@ def test_segment_ends_outside_the_grid_are_rejected():
 
     with pytest.raises(ValueError, match="inside the 4 x 4 grid"):
         segment_is_free(np.ones((4, 4), bool), (0, 0), (4, 1))
+
+
+def test_windowed_nearest_free_cell_is_the_transforms_even_among_equally_near_cells():
+    from scipy.ndimage import distance_transform_edt
+
+    from sim_env.mapping.planning import nearest_free_in_window
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for trial in range(120):
+        shape = (int(rng.integers(4, 40)), int(rng.integers(4, 40)))
+        if trial % 2:  # free cells on a lattice: many blocked cells have several equally near free cells
+            step = int(rng.integers(2, 7))
+            free = np.zeros(shape, bool)
+            free[rng.integers(step) :: step, rng.integers(step) :: step] = True
+        else:
+            free = rng.random(shape) < rng.uniform(0.02, 0.3)
+        if not free.any():
+            assert nearest_free_in_window(free, 0, 0, (0, *shape[:1], 0, shape[1])) is None
+            continue
+        nearest = distance_transform_edt(~free, return_distances=False, return_indices=True)
+        for i, j in zip(*np.nonzero(~free), strict=True):
+            half = int(rng.integers(1, 8))
+            got = nearest_free_in_window(free, int(i), int(j), (0, shape[0], 0, shape[1]), half)
+            assert got == (nearest[0, i, j], nearest[1, i, j])
+            checked += 1
+    assert checked > 5000
+
+
+def test_snapping_a_few_blocked_points_matches_the_whole_grid_transform():
+    from scipy.ndimage import distance_transform_edt
+
+    rng = np.random.default_rng(6)
+    for grid in (SMALL, LARGE):
+        for _ in range(10):
+            occupancy = (rng.random(grid.shape) > rng.uniform(0.97, 0.995)).astype(np.uint8)
+            planner = PathPlanner(grid, occupancy, LIFT_RADIUS)
+            nearest = distance_transform_edt(~planner.free, return_distances=False, return_indices=True)
+            xy = rng.uniform(-0.5, 0.5, size=(40, 2)) * (grid.room_length, grid.room_width)
+            i, j = grid.world_to_pixel(xy)
+            blocked = ~planner.free[i, j]
+            assert blocked.any()
+            for k in np.flatnonzero(blocked):  # one at a time, through windows
+                assert planner.snap(tuple(xy[k])) == (nearest[0, i[k], j[k]], nearest[1, i[k], j[k]])
+            few = xy[np.flatnonzero(blocked)[:3].tolist() + np.flatnonzero(~blocked)[:3].tolist()]
+            fi, fj = grid.world_to_pixel(few)
+            si, sj = planner.snap_many(few)  # a small batch: windows too
+            np.testing.assert_array_equal(si, nearest[0, fi, fj])
+            np.testing.assert_array_equal(sj, nearest[1, fi, fj])

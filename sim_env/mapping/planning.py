@@ -26,6 +26,10 @@ from .grid_search import grid_shortest_paths, line_is_free
 SIMPLIFY_TOLERANCE_PX = 1.0
 # Distance images kept per planner (each is rows x cols float32).
 SEARCH_CACHE_SIZE = 8
+# Snapping a blocked cell first searches a window of this half-size (cells) around it; batches with more blocked
+# cells than WINDOWED_SNAPS use one transform of the whole region instead.
+SNAP_WINDOW = 8
+WINDOWED_SNAPS = 8
 
 
 class NoFreeSpaceError(SimEnvError, RuntimeError):
@@ -97,6 +101,30 @@ def simplify_pixel_path(dense: np.ndarray, free: np.ndarray) -> np.ndarray:
     return drop_redundant_vertices(np.concatenate(pieces), free)
 
 
+def nearest_free_in_window(free: np.ndarray, i: int, j: int, bounds: tuple[int, int, int, int],
+                           half: int = SNAP_WINDOW) -> tuple[int, int] | None:  # fmt: skip
+    """The nearest free cell of cell (i, j) as scipy's distance transform of ``~free[bounds]`` picks it, or None
+    when ``free`` has no free cell within ``bounds`` (row start, row stop, column start, column stop).
+
+    Transforms windows of half-size ``half``, 2 x ``half``, ... around the cell: a window holds every cell within
+    its half-size of (i, j), so once its nearest free cell lies that close, no cell outside is nearer or as near,
+    and the transform's choice among equally near cells depends on those cells alone.
+    """
+    while True:
+        r0, r1 = max(i - half, bounds[0]), min(i + half + 1, bounds[1])
+        c0, c1 = max(j - half, bounds[2]), min(j + half + 1, bounds[3])
+        whole = (r0, r1, c0, c1) == tuple(bounds)
+        window = free[r0:r1, c0:c1]
+        if window.any():
+            nearest = distance_transform_edt(~window, return_distances=False, return_indices=True)
+            ni, nj = int(nearest[0, i - r0, j - c0]) + r0, int(nearest[1, i - r0, j - c0]) + c0
+            if whole or (ni - i) ** 2 + (nj - j) ** 2 <= half * half:
+                return ni, nj
+        elif whole:
+            return None
+        half *= 2
+
+
 class PathPlanner:
     """Configuration spaces, nearest-free snapping, distance images and shortest paths for one map.
 
@@ -144,8 +172,7 @@ class PathPlanner:
         i, j = self.grid.cell(xy if isinstance(xy, tuple) else (float(xy[0]), float(xy[1])))
         if self._free[i, j]:  # a free cell is its own nearest (the usual case)
             return i, j
-        ni, nj = self._nearest_of(np.intp(i), np.intp(j))
-        return int(ni), int(nj)
+        return self._nearest_of(i, j)
 
     def snap_many(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`snap`: (i, j) index arrays of the nearest free cells of points (..., 2)."""
@@ -155,13 +182,50 @@ class PathPlanner:
         return self._nearest_of(i, j)
 
     def _nearest_of(self, i, j):
+        """The nearest free cells of cells (i, j): those of scipy's Euclidean distance transform of ``~free``.
+
+        A few blocked cells (the usual case: a selected point on an obstacle) are each answered from the transform
+        of a small window around them, grown until it must hold the nearest free cell; the transform's choice among
+        equally near cells depends only on them, so this gives the whole transform's answer (a test holds it to
+        that) at a fraction of its cost. Larger batches use the transform, computed once per planner.
+        """
+        if not self._free.any():
+            raise NoFreeSpaceError("the configuration space has no free cell")
+        if np.ndim(i) == 0:
+            return self._nearest_in_window(int(i), int(j))
+        blocked = np.flatnonzero(~self._free[i, j])
+        if len(blocked) > WINDOWED_SNAPS:
+            return self._nearest_from_transform(i, j)
+        ni, nj = np.array(i, dtype=np.intp), np.array(j, dtype=np.intp)  # a free cell is its own nearest
+        flat_i, flat_j = ni.reshape(-1), nj.reshape(-1)
+        for k in blocked.tolist():
+            flat_i[k], flat_j[k] = self._nearest_in_window(int(flat_i[k]), int(flat_j[k]))
+        return ni, nj
+
+    def _nearest_in_window(self, i: int, j: int) -> tuple[int, int]:
+        """The transform's nearest free cell of cell (i, j); cells in the room region search the region only."""
+        if self._free[i, j]:
+            return i, j
+        rows, cols = self._region
+        if rows.start <= i < rows.stop and cols.start <= j < cols.stop:
+            bounds = (rows.start, rows.stop, cols.start, cols.stop)
+            half = SNAP_WINDOW
+        else:  # every free cell is in the region: the window starts out reaching past its border
+            bounds = (0, self._free.shape[0], 0, self._free.shape[1])
+            gap = max(rows.start - i, i - rows.stop + 1, cols.start - j, j - cols.stop + 1)
+            half = gap + SNAP_WINDOW
+        nearest = nearest_free_in_window(self._free, i, j, bounds, half)
+        if nearest is None:  # no free cell where this cell's nearest could be: only the whole transform knows
+            ni, nj = self._nearest_from_transform(np.intp(i), np.intp(j))
+            return int(ni), int(nj)
+        return nearest
+
+    def _nearest_from_transform(self, i, j):
         """The nearest free cells of cells (i, j), from a Euclidean distance transform computed once per planner.
 
         Every free cell lies in the room region, so cells inside it take the transform of the region alone (about
         a quarter of the grid, and the same indices as over the whole grid); only cells outside need the whole.
         """
-        if not self._free.any():
-            raise NoFreeSpaceError("the configuration space has no free cell")
         rows, cols = self._region
         inside = (i >= rows.start) & (i < rows.stop) & (j >= cols.start) & (j < cols.stop)
         if np.all(inside):

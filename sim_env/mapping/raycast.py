@@ -239,17 +239,13 @@ class RaycastCamera:
         """
         ex, ey = eye
         c, s = math.cos(heading), math.sin(heading)
-
-        def within_reach(x: np.ndarray, y: np.ndarray, extent: float | np.ndarray) -> np.ndarray:
-            dx, dy = x - ex, y - ey
-            margin = extent + REACH_MARGIN
-            return (np.hypot(dx, dy) <= MAX_RANGE + margin) & (dx * c + dy * s >= -margin)
-
         available = sim.objects.available()
         squares = np.zeros((0, 4, 2))
         if len(available):
             poses = sim.objects.poses(available)
-            near = within_reach(poses[:, 0], poses[:, 1], OBJECT_HALF * math.sqrt(2))
+            dx, dy = poses[:, 0] - ex, poses[:, 1] - ey
+            margin = OBJECT_HALF * math.sqrt(2) + REACH_MARGIN
+            near = (np.hypot(dx, dy) <= MAX_RANGE + margin) & (dx * c + dy * s >= -margin)
             if near.any():
                 squares = object_polygons(poses[near])
         profiles = []
@@ -257,7 +253,9 @@ class RaycastCamera:
             if r is viewer:
                 continue
             pose = r.pose()
-            if within_reach(pose[0], pose[1], profile_extent(r.spec, bool(r.carrying))):
+            dx, dy = pose[0] - ex, pose[1] - ey
+            margin = profile_extent(r.spec, r.carried_object is not None) + REACH_MARGIN
+            if math.hypot(dx, dy) <= MAX_RANGE + margin and dx * c + dy * s >= -margin:  # plain floats: one robot
                 profiles += robot_profile(r, pose)
         return squares, profiles
 
@@ -281,7 +279,7 @@ class RaycastCamera:
         low, high = np.minimum.reduceat(points, starts, axis=0), np.maximum.reduceat(points, starts, axis=0)
         corners = np.concatenate([low, high], axis=1) >> SHIFT
         corners += (-1, -1, 2, 2)
-        np.clip(corners, 0, (cols, rows, cols, rows), out=corners)
+        np.minimum(np.maximum(corners, 0, out=corners), (cols, rows, cols, rows), out=corners)  # clip, faster
         boxes = corners[:, [1, 3, 0, 2]].tolist()
         return work, boxes
 
