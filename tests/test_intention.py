@@ -134,7 +134,8 @@ def test_compiled_path_rasteriser_matches_skimage_lines_and_linspace_values():
     grid = MapGrid(1.2, 1.2, 96)
     rng = np.random.default_rng(0)
     for trial in range(400):
-        path = rng.uniform(-0.6, 0.6, (int(rng.integers(1, 6)), 2))
+        reach = 1.2 if trial % 4 == 0 else 0.6  # some vertices beyond the grid: their cells clip to its border
+        path = rng.uniform(-reach, reach, (int(rng.integers(1, 6)), 2))
         if trial % 7 == 0 and len(path) > 1:
             path[1] = path[0]  # a zero-length segment
         scale, constant = float(rng.choice([0.5, 1.0, 2.0])), (None if trial % 3 else 0.7)
@@ -143,3 +144,28 @@ def test_compiled_path_rasteriser_matches_skimage_lines_and_linspace_values():
         _skimage_path_into(expected, grid, path, scale, constant)
         _ramp_into(actual, grid, path, scale, constant)
         np.testing.assert_array_equal(actual, expected)
+
+
+def _numpy_nearest_segment(path: np.ndarray, position: np.ndarray) -> int:
+    """The formulation the compiled kernel replaces: every segment's closest point at once, later ones win ties."""
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("ij,ij->i", position - a, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    dist = np.linalg.norm(a + t[:, None] * ab - position, axis=1)
+    return int(len(dist) - 1 - np.argmin(dist[::-1]))
+
+
+def test_compiled_path_split_matches_the_numpy_formulation():
+    from sim_env.intention.kernels import nearest_segment
+
+    rng = np.random.default_rng(1)
+    for trial in range(2000):
+        path = rng.uniform(-0.6, 0.6, (int(rng.integers(2, 8)), 2)).astype(np.float32).astype(np.float64)
+        if trial % 5 == 0:
+            path[1] = path[0]  # a zero-length segment
+        if trial % 7 == 0:
+            position = path[int(rng.integers(len(path)))].copy()  # on a vertex: two segments tie
+        else:
+            position = rng.uniform(-0.7, 0.7, 2)
+        assert nearest_segment(path, *position) == _numpy_nearest_segment(path, position)

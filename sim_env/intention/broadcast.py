@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim_env.intention.kernels import nearest_segment
+
 
 @dataclass(frozen=True)
 class Broadcast:
@@ -23,12 +25,7 @@ class Broadcast:
 
 def _nearest_segment(path: np.ndarray, position: np.ndarray) -> int:
     """Index k of the path segment (path[k], path[k + 1]) closest to ``position``; later segments win ties."""
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    length2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.clip(np.einsum("ij,ij->i", position - a, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
-    dist = np.linalg.norm(a + t[:, None] * ab - position, axis=1)
-    return int(len(dist) - 1 - np.argmin(dist[::-1]))
+    return nearest_segment(path, float(position[0]), float(position[1]))
 
 
 def remaining_path(path: np.ndarray, position) -> np.ndarray:

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 from skimage.morphology import disk
 
-from sim_env.intention.kernels import draw_path
+from sim_env.intention.kernels import draw_ramp_path
 from sim_env.mapping.grid import MapGrid
 
 NONSPATIAL_SCALE = 0.025
@@ -40,15 +40,13 @@ def _ramp_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float,
     """Rasterise one path: a Bresenham line per segment, values falling 1 per metre (``scale``) along the path.
 
     Each segment's last pixel is left to the next segment (except on the last one); pixels are max-combined.
-    With ``constant`` the whole path gets that value instead (the binary encoding).
+    With ``constant`` the whole path gets that value instead (the binary encoding). ``image`` has the grid's shape.
     """
-    path = np.asarray(path, dtype=np.float64)
-    if len(path) < 2:
-        return
-    pixels = _pixels(grid, path).astype(np.int64)
-    seg_lengths = np.linalg.norm(np.diff(path, axis=0), axis=1) * scale
-    values = 1.0 - np.concatenate([[0.0], np.cumsum(seg_lengths)])
-    draw_path(image, pixels, values, 0.0 if constant is None else float(constant), constant is not None)
+    path = np.ascontiguousarray(path, dtype=np.float64)
+    if image.shape != grid.shape:
+        raise ValueError(f"image shape {image.shape} does not match the grid shape {grid.shape}")
+    draw_ramp_path(image, path, float(scale), 0.0 if constant is None else float(constant), constant is not None,
+                   grid.pixels_per_metre)  # fmt: skip
 
 
 def ramp_map(paths: Sequence[np.ndarray], grid: MapGrid, scale: float = 1.0, thickness: int = 2) -> np.ndarray:

@@ -1,10 +1,12 @@
-"""Compiled path rasterisation for the intention encodings (numba): one call draws a whole path.
+"""Compiled path kernels for the intentions (numba): one call draws a whole path, or splits it at the sender.
 
 Per segment it walks the same Bresenham line as ``skimage.draw.line`` and writes the same values as
 ``np.linspace`` would, max-combined into the image; a test holds it against the numpy/skimage formulation.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -48,3 +50,48 @@ def draw_path(image, pixels, values_at_vertices, constant, use_constant):
             r, c, d = line_step(r, c, d, dr, dc, sr, sc)
         if dc < keep:  # the segment's end pixel, exactly its end value (as linspace's endpoint)
             _write(image, r1, c1, constant if use_constant else stop)
+
+
+@njit(cache=True, nogil=True)
+def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre):
+    """Max-combine one world path (K, 2) float64 into ``image``: :func:`draw_path` of its cells and ramp values.
+
+    A vertex's cell is ``MapGrid.world_to_pixel``'s (clipped to the image) and its value 1 minus ``scale`` times
+    the path length up to it, with the same floating-point operations as the numpy formulation (norms as square
+    roots of summed squares, lengths accumulated in order), so the values agree bit for bit.
+    """
+    count = len(path)
+    if count < 2:
+        return
+    rows, cols = image.shape
+    pixels = np.empty((count, 2), np.int64)
+    values = np.empty(count)
+    travelled = 0.0
+    for k in range(count):
+        i = math.floor(rows / 2 - path[k, 1] * pixels_per_metre)
+        j = math.floor(cols / 2 + path[k, 0] * pixels_per_metre)
+        pixels[k, 0] = min(max(i, 0), rows - 1)
+        pixels[k, 1] = min(max(j, 0), cols - 1)
+        if k > 0:
+            dx, dy = path[k, 0] - path[k - 1, 0], path[k, 1] - path[k - 1, 1]
+            travelled += math.sqrt(dx * dx + dy * dy) * scale
+        values[k] = 1.0 - travelled
+    draw_path(image, pixels, values, constant, use_constant)
+
+
+@njit(cache=True, nogil=True)
+def nearest_segment(path, px, py):
+    """Index k of the segment (path[k], path[k + 1]) of a (K >= 2, 2) float64 path closest to (px, py); later
+    segments win ties. The same floating-point operations as the numpy formulation of ``broadcast``."""
+    best, best_k = np.inf, 0
+    for k in range(len(path) - 1):
+        ax, ay = path[k, 0], path[k, 1]
+        abx, aby = path[k + 1, 0] - ax, path[k + 1, 1] - ay
+        length2 = abx * abx + aby * aby
+        t = ((px - ax) * abx + (py - ay) * aby) / (length2 if length2 > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        dx, dy = ax + t * abx - px, ay + t * aby - py
+        dist = math.sqrt(dx * dx + dy * dy)
+        if dist <= best:
+            best, best_k = dist, k
+    return best_k
