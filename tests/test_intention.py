@@ -164,8 +164,6 @@ def test_compiled_path_split_matches_the_numpy_formulation():
         path = rng.uniform(-0.6, 0.6, (int(rng.integers(2, 8)), 2)).astype(np.float32).astype(np.float64)
         if trial % 5 == 0:
             path[1] = path[0]  # a zero-length segment
-        if trial % 7 == 0:
-            position = path[int(rng.integers(len(path)))].copy()  # on a vertex: two segments tie
-        else:
-            position = rng.uniform(-0.7, 0.7, 2)
+        on_vertex = trial % 7 == 0  # on a vertex: two segments tie
+        position = path[int(rng.integers(len(path)))].copy() if on_vertex else rng.uniform(-0.7, 0.7, 2)
         assert nearest_segment(path, *position) == _numpy_nearest_segment(path, position)
