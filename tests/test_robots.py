@@ -195,3 +195,25 @@ def test_pushers_partial_rewards_equal_looking_up_every_object(monkeypatch):
         if not env.agents:
             _, infos = env.reset()
     assert checked["calls"] > 50 and checked["changed"] > 5  # the rollout exercised both cases
+
+
+def test_object_poses_are_read_again_after_every_tick_and_teleport(scenario):
+    import pybullet as p
+
+    s = scenario("pushing_1").place(robots=[((0.15, 0.4), 0.0)], objects=[((0.25, 0.4), 0.0)])
+    sim = s.sim
+
+    def direct():
+        rows = []
+        for body in sim.objects.ids:
+            (x, y, z), q = p.getBasePositionAndOrientation(body, physicsClientId=sim.world.client)
+            rows.append((x, y, z, p.getEulerFromQuaternion(q)[2]))
+        return np.array(rows)
+
+    before = sim.objects.poses()
+    sim.place_object(0, (-0.2, -0.1), 0.3)  # a teleport
+    moved = sim.objects.poses()
+    assert moved[0, :2] == pytest.approx((-0.2, -0.1)) and not np.allclose(before[0], moved[0])
+    s.act((0.47, 0.4))  # ticks: the robot drives over where the object was
+    np.testing.assert_allclose(sim.objects.poses(), direct(), atol=1e-9)
+    np.testing.assert_allclose(sim.objects.poses([1, 0]), direct()[[1, 0]], atol=1e-9)

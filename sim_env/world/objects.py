@@ -30,6 +30,9 @@ class ObjectSet:
         self.ids = list(ids)
         self.status = np.zeros(len(ids), dtype=np.int8)
         self.body_index = {b: k for k, b in enumerate(self.ids)}
+        # Poses read since the world last changed (World.version): a decision reads them several times unchanged.
+        self._pose_rows: list[tuple[float, float, float, float] | None] = [None] * len(self.ids)
+        self._pose_version = world.version
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -42,13 +45,21 @@ class ObjectSet:
         return int(np.count_nonzero(self.status == _REMOVED))
 
     def poses(self, indices: np.ndarray | None = None) -> np.ndarray:
-        """(n, 4) array of x, y, z, yaw."""
-        cid = self.world.client
+        """(n, 4) array of x, y, z, yaw (of every object, or of ``indices`` in that order)."""
+        world = self.world
+        if self._pose_version != world.version:
+            self._pose_rows = [None] * len(self.ids)
+            self._pose_version = world.version
+        cached = self._pose_rows
+        cid = world.client
         ids = self.ids
         rows = []
         for k in range(len(ids)) if indices is None else np.asarray(indices).tolist():
-            (x, y, z), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(ids[k], physicsClientId=cid)
-            rows.append((x, y, z, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))))
+            row = cached[k]
+            if row is None:
+                (x, y, z), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(ids[k], physicsClientId=cid)
+                row = cached[k] = (x, y, z, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+            rows.append(row)
         return np.array(rows, dtype=np.float64).reshape(-1, 4)
 
     def remove(self, k: int) -> None:

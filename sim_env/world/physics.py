@@ -37,6 +37,8 @@ class World:
         self.obstacle_ids: set[int] = set()
         self.floor_id = -1
         self.receptacle_id: int | None = None
+        self.version = 0
+        """Advances whenever a body may have moved (every tick, teleport and reset): a key for caching poses."""
 
     # -- lifecycle -------------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -47,6 +49,7 @@ class World:
         p.setGravity(0, 0, -9.8, physicsClientId=cid)
         self.obstacle_ids = set()
         self.receptacle_id = None
+        self.version += 1
 
     def close(self) -> None:
         if self.client >= 0 and p.isConnected(self.client):
@@ -55,6 +58,7 @@ class World:
 
     def step(self) -> None:
         p.stepSimulation(physicsClientId=self.client)
+        self.version += 1
 
     # -- construction ----------------------------------------------------------------------------------------
     def _box(self, center: tuple[float, float, float], half: tuple[float, float, float], color, mass: float = 0.0,
@@ -138,6 +142,7 @@ class World:
     def teleport(self, body: int, xyz: tuple[float, float, float], yaw: float = 0.0) -> None:
         p.resetBasePositionAndOrientation(body, xyz, yaw_quaternion(yaw), physicsClientId=self.client)
         p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
+        self.version += 1
 
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
