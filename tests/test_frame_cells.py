@@ -74,14 +74,27 @@ def test_points_to_cells_equals_world_to_pixel():
     np.testing.assert_array_equal(points_to_cells(points, rows, cols, float(grid.pixels_per_metre)), i * cols + j)
 
 
-def test_fill_points_of_many_polygons_equal_those_of_each():
+def test_moving_shapes_kernel_equals_the_per_polygon_fill_points_boxes_and_edges():
     from sim_env.mapping.grid import MapGrid
-    from sim_env.mapping.raster import to_cv_fill_points, to_cv_fill_points_many
+    from sim_env.mapping.raster import SHIFT, to_cv_fill_points
+    from sim_env.mapping.raycast import polygons_edges
+    from sim_env.mapping.viewshed import moving_shapes
 
     grid = MapGrid(1.0, 1.0, 288)
+    rows, cols = grid.shape
     rng = np.random.default_rng(1)
-    for _ in range(50):
-        polygons = [rng.uniform(-0.5, 0.5, size=(int(rng.integers(3, 9)), 2)) for _ in range(int(rng.integers(1, 6)))]
-        points, starts = to_cv_fill_points_many(grid, polygons)
-        for poly, part in zip(polygons, np.split(points, starts[1:]), strict=True):
-            np.testing.assert_array_equal(part, to_cv_fill_points(grid, poly))
+    for trial in range(60):
+        reach = 0.8 if trial % 4 == 0 else 0.5  # some polygons past the raster: their boxes clip to its border
+        polygons = [rng.uniform(-reach, reach, size=(int(rng.integers(3, 25)), 2))
+                    for _ in range(int(rng.integers(1, 6)))]  # fmt: skip
+        sizes = np.array([len(poly) for poly in polygons])
+        points, boxes, edges = moving_shapes(np.concatenate(polygons), sizes, float(grid.pixels_per_metre), rows,
+                                             cols, SHIFT)  # fmt: skip
+        np.testing.assert_array_equal(edges, polygons_edges(polygons))
+        for poly, part, box in zip(polygons, np.split(points, np.cumsum(sizes)[:-1]), boxes, strict=True):
+            expected = to_cv_fill_points(grid, poly)
+            np.testing.assert_array_equal(part, expected)
+            low, high = expected.min(axis=0) >> SHIFT, expected.max(axis=0) >> SHIFT
+            r0, r1 = np.clip([low[1] - 1, high[1] + 2], 0, rows)
+            c0, c1 = np.clip([low[0] - 1, high[0] + 2], 0, cols)
+            assert box.tolist() == [r0, r1, c0, c1]

@@ -35,17 +35,6 @@ def to_cv_fill_points(grid: MapGrid, polygons: np.ndarray) -> np.ndarray:
     return pts + np.sign(mean - pts).astype(np.int32)
 
 
-def to_cv_fill_points_many(grid: MapGrid, polygons: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`to_cv_fill_points` of polygons of any sizes at once: the points back to back (N, 2) and where each
-    polygon starts (P,), the same values as one call per polygon."""
-    sizes = np.array([len(poly) for poly in polygons])
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    pts = to_cv_points(grid, np.concatenate(polygons))
-    # Per-polygon means in float64, as ndarray.mean computes them (integer sums are exact).
-    mean = np.add.reduceat(pts.astype(np.float64), starts, axis=0) / sizes[:, None]
-    return pts + np.sign(np.repeat(mean, sizes, axis=0) - pts).astype(np.int32), starts
-
-
 def fill_polygons(image: np.ndarray, grid: MapGrid, polygons: Iterable[np.ndarray], value: float) -> np.ndarray:
     """Fill world-frame polygons into ``image`` in place: the cells whose centres lie inside get ``value``."""
     # One call per polygon: a single fillPoly over several polygons leaves their overlaps unfilled (even-odd rule).

@@ -27,7 +27,7 @@ from sim_env.mapping import viewshed
 from sim_env.mapping.camera import UNKNOWN, CameraSpec, LayeredCapture
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import FLOOR, OBJECT, OBSTACLE, RECEPTACLE
-from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons, to_cv_fill_points_many
+from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons
 from sim_env.robots.spec import (
     BACKPACK_OFFSET,
     BACKPACK_RADIUS,
@@ -220,15 +220,13 @@ class RaycastCamera:
         elevation = np.arctan2(z - spec.height, horizontal)
         return points.astype(np.float32), z, k, m, elevation.astype(np.float32)
 
-    def _segments(self, sim: Simulation, squares: np.ndarray, profiles) -> np.ndarray:
-        """Every outline edge of the scene as (S, 2, 2) world segments: obstacles, objects, other robots."""
+    def _static_edges(self, sim: Simulation) -> np.ndarray:
+        """Every outline edge of the layout (walls, dividers, corners) as (S, 2, 2) world segments."""
         key = sim.layout  # the object itself: an id() could be reused by the next episode's layout
         if getattr(self, "_static_segments", (None,))[0] is not key:
             polys = sim.layout.obstacle_polygons(include_walls=True)
             self._static_segments = (key, polygons_edges(polys))
-        static = self._static_segments[1]
-        moving = [*squares, *(p for p, _ in profiles)]
-        return np.concatenate([static, polygons_edges(moving)]) if moving else static
+        return self._static_segments[1]
 
     # -- per capture ----------------------------------------------------------------------------------------
     def _dynamic_shapes(self, sim: Simulation, viewer: Robot, eye: tuple[float, float], heading: float):
@@ -259,29 +257,28 @@ class RaycastCamera:
                 profiles += robot_profile(r, pose)
         return squares, profiles
 
-    def _draw_dynamic(self, sim: Simulation, squares: np.ndarray, profiles) -> tuple[np.ndarray, list]:
-        """Draw the moving things into the reusable scene buffer; returns it and the boxes to restore after."""
+    def _draw_dynamic(self, sim: Simulation, squares: np.ndarray, profiles) -> tuple[np.ndarray, list, np.ndarray]:
+        """Draw the moving things into the reusable scene buffer.
+
+        Returns the buffer, the pixel boxes to restore afterwards and every outline edge of the scene (the layout's,
+        then the moving shapes'), all from one compiled pass over the moving shapes' vertices.
+        """
         grid = self.scene_grid(sim)
         static = self._static_codes(sim)
         work = self._work
         shapes = [*squares, *(poly for poly, _ in profiles)]
         if not shapes:
-            return work, []
+            return work, [], self._static_edges(sim)
         codes = [CODE_OBJECT] * len(squares) + [code for _, code in profiles]
-        points, starts = to_cv_fill_points_many(grid, shapes)
-        ends = [*starts[1:].tolist(), len(points)]
-        polygons = [points[a:b] for a, b in zip(starts.tolist(), ends, strict=True)]
-        # One fillPoly per polygon: a single call over several leaves their overlaps unfilled (even-odd rule).
-        for pts, code in zip(polygons, codes, strict=True):
-            cv2.fillPoly(work, [pts], code, cv2.LINE_8, SHIFT)
-        # The pixel boxes (first row, last row, first column, last column) to restore afterwards.
+        sizes = np.array([len(shape) for shape in shapes])
         rows, cols = static.shape
-        low, high = np.minimum.reduceat(points, starts, axis=0), np.maximum.reduceat(points, starts, axis=0)
-        corners = np.concatenate([low, high], axis=1) >> SHIFT
-        corners += (-1, -1, 2, 2)
-        np.minimum(np.maximum(corners, 0, out=corners), (cols, rows, cols, rows), out=corners)  # clip, faster
-        boxes = corners[:, [1, 3, 0, 2]].tolist()
-        return work, boxes
+        points, boxes, edges = viewshed.moving_shapes(np.concatenate(shapes).astype(np.float64, copy=False), sizes,
+                                                      float(grid.pixels_per_metre), rows, cols, SHIFT)  # fmt: skip
+        stops = np.cumsum(sizes).tolist()
+        # One fillPoly per polygon: a single call over several leaves their overlaps unfilled (even-odd rule).
+        for start, stop, code in zip([0, *stops[:-1]], stops, codes, strict=True):
+            cv2.fillPoly(work, [points[start:stop]], code, cv2.LINE_8, SHIFT)
+        return work, boxes.tolist(), np.concatenate([self._static_edges(sim), edges])
 
     def _restore(self, sim: Simulation, boxes) -> None:
         static = self._static_codes(sim)
@@ -324,7 +321,7 @@ class RaycastCamera:
         rows, cols = scene.shape
         ppm = scene.pixels_per_metre
         squares, profiles = self._dynamic_shapes(sim, robot, (ex, ey), h)
-        scene_map, boxes = self._draw_dynamic(sim, squares, profiles)
+        scene_map, boxes, segments = self._draw_dynamic(sim, squares, profiles)
         # Per azimuth, the world direction of its rays (float32 like the sample tables).
         az_x = polar["cos_az"] * np.float32(c) - polar["sin_az"] * np.float32(s)
         az_y = polar["cos_az"] * np.float32(s) + polar["sin_az"] * np.float32(c)
@@ -343,7 +340,7 @@ class RaycastCamera:
         self._restore(sim, boxes)
         m_rises = m_seen[rises]
         k_rises = k_seen[rises]
-        face, normal, segment = exact_faces(self._segments(sim, squares, profiles), ex, ey, az_x[k_rises],
+        face, normal, segment = exact_faces(segments, ex, ey, az_x[k_rises],
                                             az_y[k_rises], face[rises], polar["steps"][m_rises])  # fmt: skip
         # Face points scatter about the face plane, so both the face's cell and the one in front get them.
         fpts, _, fk, fm, felev = polar["far"]
