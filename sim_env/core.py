@@ -396,8 +396,9 @@ class Simulation:
             owner = owner_of.get(body)
             if owner is None or owner is robot or (obstacle if owner is OBSTACLE else other):
                 continue  # not touchable, its own, or a kind already found
-            if own is None:
-                own = robot.collision_bodies
+            if own is None:  # the robot's bodies and what it carries
+                carried = robot.carried_object
+                own = robot.body.bodies if carried is None else (*robot.body.bodies, self.objects.ids[carried])
             for b in own:
                 if p.getContactPoints(b, body, physicsClientId=cid):
                     if owner is OBSTACLE:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import pybullet as p
@@ -21,6 +22,12 @@ from sim_env.world.physics import World, yaw_quaternion
 
 HOOKS_HALF = (0.0035, 0.009, 0.0035)
 HOOKS_MASS = 0.001
+
+
+def yaw_of(quaternion: tuple[float, float, float, float]) -> float:
+    """The heading (rotation about z) of an (x, y, z, w) quaternion."""
+    qx, qy, qz, qw = quaternion
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 class RobotBody:
@@ -55,6 +62,11 @@ class RobotBody:
             childFrameOrientation=orn, physicsClientId=cid,
         )  # fmt: skip
         p.changeConstraint(self.constraint_id, maxForce=CONSTRAINT_MAX_FORCE, physicsClientId=cid)
+        # The two calls of the per-tick path as C callables, so calling them costs no Python frame: the raw base
+        # pose ((x, y, z), quaternion) and the drive target update (pivot, orientation quaternion).
+        self.read_base = functools.partial(p.getBasePositionAndOrientation, self.body_id, physicsClientId=cid)
+        self.set_drive_target = functools.partial(p.changeConstraint, self.constraint_id,
+                                                  maxForce=CONSTRAINT_MAX_FORCE, physicsClientId=cid)  # fmt: skip
         self.hooks_id: int | None = None
         if spec.has_hooks:
             self.hooks_offset = spec.end_effector_location + 0.001 + HOOKS_HALF[0]
@@ -80,12 +92,11 @@ class RobotBody:
         self.drive_to(xy[0], xy[1], heading)
 
     def pose(self) -> tuple[float, float, float]:
-        """(x, y, heading); called every tick, so it is inlined rather than going through the world."""
-        (x, y, _), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self._client)
-        return x, y, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        """(x, y, heading)."""
+        (x, y, _), quaternion = self.read_base()
+        return x, y, yaw_of(quaternion)
 
     def drive_to(self, x: float, y: float, heading: float) -> None:
         """Move the constraint target; the body follows under the 10 N force limit."""
         half = 0.5 * heading
-        p.changeConstraint(self.constraint_id, (x, y, 0.0), (0.0, 0.0, math.sin(half), math.cos(half)),
-                           CONSTRAINT_MAX_FORCE, physicsClientId=self._client)  # fmt: skip
+        self.set_drive_target((x, y, 0.0), (0.0, 0.0, math.sin(half), math.cos(half)))

@@ -22,11 +22,6 @@ MAX_ACTION_TICKS = 3200
 TWO_PI = 2 * math.pi
 
 
-def wrap_angle(a: float) -> float:
-    """Wrap to [-pi, pi)."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 class EndReason(str, Enum):
     """Why a move ended."""
 
@@ -73,7 +68,8 @@ class MotionController:
     def __init__(self, body, collision_check):
         self.body = body
         self._collision_check = collision_check  # (x, y) -> (obstacle: bool, robot: bool)
-        self._pose, self._drive_to = body.pose, body.drive_to  # bound once: both run every tick
+        # Bound once: they run every tick (C callables, see RobotBody).
+        self._read_base, self._set_drive_target = body.read_base, body.set_drive_target
         self.plan: Plan | None = None
 
     def start(self, plan: Plan) -> None:
@@ -93,12 +89,13 @@ class MotionController:
     def tick(self) -> EndReason | None:
         """Advance one physics tick; returns why the move ended, or None while it goes on."""
         self.ticks += 1
-        x, y, h = self._pose()
+        (x, y, _), (qx, qy, qz, qw) = self._read_base()
+        h = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))  # RobotBody.pose, inlined
         prev = self.prev
         self.prev = (x, y, h)
         if prev is not None:
             driving = math.hypot(x - prev[0], y - prev[1]) > MOVED_THRESHOLD
-            turning = abs((h - prev[2] + math.pi) % TWO_PI - math.pi) > TURNED_THRESHOLD  # wrap_angle, inlined
+            turning = abs((h - prev[2] + math.pi) % TWO_PI - math.pi) > TURNED_THRESHOLD  # wrapped to [-pi, pi)
             self.turn_streak = self.turn_streak + 1 if turning else 0
             not_moving = (not driving and not turning) or self.turn_streak > MAX_TURN_STREAK
             # Contacts in the first 5 mm are ignored so a robot can turn away from a wall it starts against.
@@ -115,27 +112,28 @@ class MotionController:
                 self.index += 1
                 if self.index >= len(self._waypoints):
                     return EndReason.REACHED
-        self._command(x, y, h)
-        return None
-
-    def _command(self, x: float, y: float, h: float) -> None:
+        # The drive command, inlined (it runs every tick): turn toward the waypoint's heading in 15 degree leads,
+        # then drive toward the waypoint in 5 mm leads; the target orientation is a yaw quaternion.
         wx, wy = self._waypoints[self.index]
         wh = self._headings[self.index]
         err = (wh - h + math.pi) % TWO_PI - math.pi
         if err > TURN_STEP or err < -TURN_STEP:
-            self._drive_to(x, y, h + (TURN_STEP if err > 0 else -TURN_STEP))
-            return
-        dx, dy = wx - x, wy - y
-        dist = math.hypot(dx, dy)
-        if dist < WAYPOINT_TOLERANCE:
-            self._drive_to(wx, wy, wh)
-            return
-        tx, ty = self._target
-        bearing = math.atan2(dy, dx)
-        if math.hypot(tx - x, ty - y) < self._standoff:  # closer than the standoff: back up, still facing it
-            bearing = (bearing + TWO_PI) % TWO_PI - math.pi
-        step = DRIVE_STEP / dist
-        self._drive_to(x + dx * step, y + dy * step, bearing)
+            tx, ty, heading = x, y, h + (TURN_STEP if err > 0 else -TURN_STEP)
+        else:
+            dx, dy = wx - x, wy - y
+            dist = math.hypot(dx, dy)
+            if dist < WAYPOINT_TOLERANCE:
+                tx, ty, heading = wx, wy, wh
+            else:
+                gx, gy = self._target
+                heading = math.atan2(dy, dx)
+                if math.hypot(gx - x, gy - y) < self._standoff:  # closer than the standoff: back up, still facing it
+                    heading = (heading + TWO_PI) % TWO_PI - math.pi
+                step = DRIVE_STEP / dist
+                tx, ty = x + dx * step, y + dy * step
+        half = 0.5 * heading
+        self._set_drive_target((tx, ty, 0.0), (0.0, 0.0, math.sin(half), math.cos(half)))
+        return None
 
     def distance_to_final(self) -> float:
         x, y, _ = self.body.pose()

@@ -70,12 +70,6 @@ class Robot:
 
     # -- bodies ----------------------------------------------------------------------------------------------
     @property
-    def collision_bodies(self) -> tuple[int, ...]:
-        if self.carried_object is None:
-            return self.body.bodies
-        return (*self.body.bodies, self.sim.objects.ids[self.carried_object])
-
-    @property
     def carrying(self) -> bool:
         return self.carried_object is not None
 
