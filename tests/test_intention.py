@@ -167,3 +167,19 @@ def test_compiled_path_split_matches_the_numpy_formulation():
         on_vertex = trial % 7 == 0  # on a vertex: two segments tie
         position = path[int(rng.integers(len(path)))].copy() if on_vertex else rng.uniform(-0.7, 0.7, 2)
         assert nearest_segment(path, *position) == _numpy_nearest_segment(path, position)
+
+
+def test_thickening_around_the_drawn_pixels_equals_dilating_the_whole_map():
+    import cv2
+    from skimage.morphology import disk
+
+    grid = MapGrid(1.2, 1.2, 96)
+    rng = np.random.default_rng(2)
+    for trial in range(150):
+        reach = 1.0 if trial % 3 == 0 else 0.6  # some vertices beyond the grid, drawn on its border
+        paths = [rng.uniform(-reach, reach, (int(rng.integers(2, 6)), 2)) for _ in range(int(rng.integers(0, 4)))]
+        thickness = int(rng.integers(2, 4))
+        kernel = disk(thickness - 1).astype(np.uint8)
+        for encode in (ramp_map, binary_map, circle_map):
+            thin = encode(paths, grid, thickness=1)
+            np.testing.assert_array_equal(encode(paths, grid, thickness=thickness), cv2.dilate(thin, kernel))

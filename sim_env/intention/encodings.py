@@ -25,10 +25,29 @@ def _kernel(radius: int) -> np.ndarray:
     return disk(radius).astype(np.uint8)
 
 
-def _thicken(image: np.ndarray, thickness: int) -> np.ndarray:
+Box = tuple[int, int, int, int]  # first row, last row, first column, last column (inclusive)
+EMPTY_BOX: Box = (2**31, -1, 2**31, -1)
+
+
+def _union(a: Box, b: Box) -> Box:
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
+
+
+def _thicken(image: np.ndarray, thickness: int, box: Box | None = None) -> np.ndarray:
+    """Grey-dilate by a disk of radius ``thickness - 1``, in place; only around ``box`` when every non-zero pixel
+    lies in it (the rest stays zero, and values are never negative, so the result is the whole image's dilation)."""
     if thickness <= 1:
         return image
-    return cv2.dilate(image, _kernel(thickness - 1))
+    radius = thickness - 1
+    if box is None:
+        return cv2.dilate(image, _kernel(radius))
+    if box[1] < box[0]:  # nothing drawn
+        return image
+    rows, cols = image.shape
+    r0, r1 = max(box[0] - radius, 0), min(box[1] + radius + 1, rows)
+    c0, c1 = max(box[2] - radius, 0), min(box[3] + radius + 1, cols)
+    image[r0:r1, c0:c1] = cv2.dilate(image[r0:r1, c0:c1], _kernel(radius))
+    return image
 
 
 def _pixels(grid: MapGrid, points: np.ndarray) -> np.ndarray:
@@ -36,33 +55,34 @@ def _pixels(grid: MapGrid, points: np.ndarray) -> np.ndarray:
     return np.stack([np.atleast_1d(i), np.atleast_1d(j)], axis=1)
 
 
-def _ramp_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float, constant: float | None) -> None:
+def _ramp_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float, constant: float | None) -> Box:
     """Rasterise one path: a Bresenham line per segment, values falling 1 per metre (``scale``) along the path.
 
     Each segment's last pixel is left to the next segment (except on the last one); pixels are max-combined.
     With ``constant`` the whole path gets that value instead (the binary encoding). ``image`` has the grid's shape.
+    Returns the box holding the drawn pixels.
     """
     path = np.ascontiguousarray(path, dtype=np.float64)
     if image.shape != grid.shape:
         raise ValueError(f"image shape {image.shape} does not match the grid shape {grid.shape}")
-    draw_ramp_path(image, path, float(scale), 0.0 if constant is None else float(constant), constant is not None,
-                   grid.pixels_per_metre)  # fmt: skip
+    return draw_ramp_path(image, path, float(scale), 0.0 if constant is None else float(constant),
+                          constant is not None, grid.pixels_per_metre)  # fmt: skip
 
 
 def ramp_map(paths: Sequence[np.ndarray], grid: MapGrid, scale: float = 1.0, thickness: int = 2) -> np.ndarray:
     """The method's spatial intention map: 1 at each sender, minus ``scale`` per metre along its path, clipped at 0."""
-    image = np.zeros(grid.shape, np.float32)
+    image, box = np.zeros(grid.shape, np.float32), EMPTY_BOX
     for path in paths:
-        _ramp_into(image, grid, path, scale, None)
-    return _thicken(image, thickness)
+        box = _union(box, _ramp_into(image, grid, path, scale, None))
+    return _thicken(image, thickness, box)
 
 
 def binary_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thickness: int = 2) -> np.ndarray:
     """The same paths at a constant value."""
-    image = np.zeros(grid.shape, np.float32)
+    image, box = np.zeros(grid.shape, np.float32), EMPTY_BOX
     for path in paths:
-        _ramp_into(image, grid, path, 1.0, value)
-    return _thicken(image, thickness)
+        box = _union(box, _ramp_into(image, grid, path, 1.0, value))
+    return _thicken(image, thickness, box)
 
 
 def line_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thickness: int = 2) -> np.ndarray:
@@ -72,11 +92,12 @@ def line_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thi
 
 def circle_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, thickness: int = 2) -> np.ndarray:
     """A dot at each sender's selected point (a 5-pixel cross with the default thickness); no path."""
-    image = np.zeros(grid.shape, np.float32)
+    image, box = np.zeros(grid.shape, np.float32), EMPTY_BOX
     if len(paths):
         pix = _pixels(grid, np.array([np.asarray(p)[-1] for p in paths]))
         image[pix[:, 0], pix[:, 1]] = value
-    return _thicken(image, thickness)
+        box = (int(pix[:, 0].min()), int(pix[:, 0].max()), int(pix[:, 1].min()), int(pix[:, 1].max()))
+    return _thicken(image, thickness, box)
 
 
 def spatial_channels(targets: Sequence[np.ndarray | None], grid: MapGrid, thickness: int = 2) -> list[np.ndarray]:

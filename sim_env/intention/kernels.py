@@ -59,10 +59,13 @@ def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre)
     A vertex's cell is ``MapGrid.world_to_pixel``'s (clipped to the image) and its value 1 minus ``scale`` times
     the path length up to it, with the same floating-point operations as the numpy formulation (norms as square
     roots of summed squares, lengths accumulated in order), so the values agree bit for bit.
+
+    Returns the box (first row, last row, first column, last column) of the vertices' cells, which holds every
+    pixel drawn; (0, -1, 0, -1) when nothing is drawn (fewer than two vertices).
     """
     count = len(path)
     if count < 2:
-        return
+        return 0, -1, 0, -1
     rows, cols = image.shape
     pixels = np.empty((count, 2), np.int64)
     values = np.empty(count)
@@ -77,6 +80,7 @@ def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre)
             travelled += math.sqrt(dx * dx + dy * dy) * scale
         values[k] = 1.0 - travelled
     draw_path(image, pixels, values, constant, use_constant)
+    return pixels[:, 0].min(), pixels[:, 0].max(), pixels[:, 1].min(), pixels[:, 1].max()
 
 
 @njit(cache=True, nogil=True)
