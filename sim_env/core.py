@@ -353,15 +353,15 @@ class Simulation:
         norm = math.hypot(*approach) or 1.0
         ux, uy = approach[0] / norm, approach[1] / norm
         margin = 0.5 / self.config.pixels_per_metre
-        for s in np.linspace(0.0, OBJECT_HALF, 5):
-            px, py = point[0] + s * ux, point[1] + s * uy
-            dx, dy = px - poses[:, 0], py - poses[:, 1]
-            c, sn = np.cos(poses[:, 3]), np.sin(poses[:, 3])
-            local_x, local_y = c * dx + sn * dy, -sn * dx + c * dy
-            inside = (np.abs(local_x) <= OBJECT_HALF + margin) & (np.abs(local_y) <= OBJECT_HALF + margin)
-            if inside.any():
-                hits = np.flatnonzero(inside)
-                return int(available[hits[np.argmin(np.hypot(dx[hits], dy[hits]))]])
+        # Five points from the selected one to half an object beyond it (rows), against every object (columns).
+        steps = np.linspace(0.0, OBJECT_HALF, 5)[:, None]
+        dx, dy = (point[0] + steps * ux) - poses[:, 0], (point[1] + steps * uy) - poses[:, 1]
+        c, sn = np.cos(poses[:, 3]), np.sin(poses[:, 3])
+        local_x, local_y = c * dx + sn * dy, -sn * dx + c * dy
+        inside = (np.abs(local_x) <= OBJECT_HALF + margin) & (np.abs(local_y) <= OBJECT_HALF + margin)
+        for k in np.flatnonzero(inside.any(axis=1))[:1]:  # the first point that lies on an object
+            hits = np.flatnonzero(inside[k])
+            return int(available[hits[np.argmin(np.hypot(dx[k, hits], dy[k, hits]))]])
         return None
 
     @staticmethod

@@ -412,3 +412,24 @@ def test_snapping_a_few_blocked_points_matches_the_whole_grid_transform():
             si, sj = planner.snap_many(few)  # a small batch: windows too
             np.testing.assert_array_equal(si, nearest[0, fi, fj])
             np.testing.assert_array_equal(sj, nearest[1, fi, fj])
+
+
+def test_predecessor_path_follows_the_search_back_to_its_source():
+    from sim_env.mapping.grid_search import grid_shortest_paths, predecessor_path
+
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        h, w = int(rng.integers(5, 40)), int(rng.integers(5, 40))
+        free = rng.random((h, w)) > 0.25
+        cells = np.flatnonzero(free)
+        source, target = rng.choice(cells, 2)
+        dist, pred = grid_shortest_paths(free, source // w, source % w)
+        if not np.isfinite(dist.flat[target]):
+            continue
+        chain, node = [target], target
+        while pred[node] >= 0:
+            node = pred[node]
+            chain.append(node)
+        expected = [(n // w + 3, n % w + 5) for n in chain[::-1]]  # a region starting at row 3, column 5
+        assert predecessor_path(pred, int(target), w, 3, 5).tolist() == [list(c) for c in expected]
+        assert chain[-1] == source

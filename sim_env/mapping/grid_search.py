@@ -100,3 +100,20 @@ def line_is_free(free: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
             return False
         r, c, d = line_step(r, c, d, dr, dc, sr, sc)
     return bool(free[r1, c1])
+
+
+@njit(cache=True, nogil=True)
+def predecessor_path(predecessors: np.ndarray, target: int, width: int, row0: int, col0: int) -> np.ndarray:
+    """The cells (K, 2) (row, col) from the search's source to flat cell ``target`` of a (?, width) region whose
+    first cell is (row0, col0), following ``predecessors`` back from the target (source first)."""
+    count, node = 1, target
+    while predecessors[node] >= 0:
+        node = predecessors[node]
+        count += 1
+    cells = np.empty((count, 2), np.int64)
+    node = target
+    for k in range(count - 1, -1, -1):
+        cells[k, 0] = node // width + row0
+        cells[k, 1] = node % width + col0
+        node = predecessors[node]
+    return cells

@@ -20,7 +20,7 @@ from skimage.morphology import disk
 from sim_env.errors import SimEnvError
 
 from .grid import XY, MapGrid
-from .grid_search import grid_shortest_paths, line_is_free
+from .grid_search import grid_shortest_paths, line_is_free, predecessor_path
 
 # Douglas-Peucker tolerance in pixels for simplifying the dense pixel path.
 SIMPLIFY_TOLERANCE_PX = 1.0
@@ -282,11 +282,7 @@ class PathPlanner:
         rows, cols = self._region
         width = cols.stop - cols.start
         node = (target[0] - rows.start) * width + (target[1] - cols.start)
-        chain = [node]
-        while (node := predecessors[node]) >= 0:
-            chain.append(node)
-        flat = np.array(chain[::-1])
-        dense = np.stack([flat // width + rows.start, flat % width + cols.start], axis=1)
+        dense = predecessor_path(predecessors, node, width, rows.start, cols.start)
         return simplify_pixel_path(dense, self._free)
 
     def _search(self, source: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
