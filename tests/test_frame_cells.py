@@ -98,3 +98,17 @@ def test_moving_shapes_kernel_equals_the_per_polygon_fill_points_boxes_and_edges
             r0, r1 = np.clip([low[1] - 1, high[1] + 2], 0, rows)
             c0, c1 = np.clip([low[0] - 1, high[0] + 2], 0, cols)
             assert box.tolist() == [r0, r1, c0, c1]
+
+
+def test_compiled_fixed_points_equal_to_cv_points():
+    from sim_env.mapping.fixed_point import cv_points
+    from sim_env.mapping.grid import MapGrid
+    from sim_env.mapping.raster import SHIFT, to_cv_points
+
+    rng = np.random.default_rng(2)
+    for grid in (MapGrid(1.0, 0.5, 96), MapGrid(1.0, 1.0, 768)):
+        xy = rng.uniform(-0.8, 0.8, size=(500, 2))
+        xy[:50] = np.round(xy[:50] * 96 * 32) / (96 * 32)  # on fixed-point steps: rint's ties
+        rows, cols = grid.shape
+        expected = to_cv_points(grid, xy)
+        np.testing.assert_array_equal(cv_points(xy, float(grid.pixels_per_metre), rows, cols, SHIFT), expected)

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from sim_env.layouts.base import RECEPTACLE_SIZE
+from sim_env.mapping.fixed_point import cv_points, fill_points
 from sim_env.mapping.grid import MapGrid
 from sim_env.robots.spec import BACKPACK_OFFSET, BACKPACK_RADIUS, HALF_WIDTH, OBJECT_HALF, RobotSpec
 
@@ -95,14 +96,18 @@ def robot_footprint(spec: RobotSpec, pose: tuple[float, float, float], carrying:
 
 
 def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
-    """Painters for several footprints, with every coordinate converted in two vectorised calls.
+    """Painters for several footprints, with every coordinate converted in two compiled calls.
 
     Returns one callable per footprint, ``paint(image, value)``, that fills it in place.
     """
     if not footprints:
         return []
-    quads = to_cv_fill_points(grid, np.concatenate([f.quads for f in footprints]))
-    centers = to_cv_points(grid, np.array([f.disk_center for f in footprints])).tolist()
+    rows, cols = grid.shape
+    ppm = float(grid.pixels_per_metre)
+    quads = np.concatenate([f.quads for f in footprints])
+    # to_cv_fill_points / to_cv_points, compiled: this runs at every observation.
+    quads = fill_points(quads.reshape(-1, 2), np.full(len(quads), 4), ppm, rows, cols, SHIFT)[0].reshape(-1, 4, 2)
+    centers = cv_points(np.array([f.disk_center for f in footprints]), ppm, rows, cols, SHIFT).tolist()
     counts = np.cumsum([0] + [len(f.quads) for f in footprints]).tolist()
     scale = grid.pixels_per_metre * (1 << SHIFT)
     fill, circle = cv2.fillConvexPoly, cv2.circle

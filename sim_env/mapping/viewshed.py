@@ -15,6 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
+from sim_env.mapping.fixed_point import fill_points
+
 
 @njit(cache=True, nogil=True)
 def _nearest_code(scene, x, y, border):
@@ -274,43 +276,17 @@ def assemble_points(ex, ey, cos_h, sin_h, az_x, az_y, ranges, k_seen, m_seen, se
 @njit(cache=True, nogil=True)
 def moving_shapes(vertices, sizes, pixels_per_metre, rows, cols, shift):
     """Everything a capture needs of its moving polygons (back to back in ``vertices`` (N, 2) world metres, ``sizes``
-    (P,) vertices each), in one pass:
-
-    - their fixed-point OpenCV fill points (N, 2) int32, as ``raster.to_cv_fill_points`` computes them (pixel centres
-      at integers, each coordinate nudged one step toward its polygon's vertex mean);
-    - the pixel boxes (P, 4) (first row, stop row, first column, stop column) that their fills can touch, one pixel
-      of slack around, clipped to the (rows, cols) raster;
-    - their outline edges (N, 2, 2), each polygon's vertex k to k + 1, as ``raycast.polygons_edges`` lists them.
+    (P,) vertices each), in one call: their fixed-point fill points and restore boxes (:func:`fixed_point.fill_points`)
+    and their outline edges (N, 2, 2), each polygon's vertex k to k + 1, as ``raycast.polygons_edges`` lists them.
     """
-    count = len(vertices)
-    scale = float(1 << shift)
-    col_offset, row_offset = cols / 2 - 0.5, rows / 2 - 0.5
-    points = np.empty((count, 2), np.int32)
-    boxes = np.empty((len(sizes), 4), np.int64)
-    edges = np.empty((count, 2, 2))
+    points, boxes = fill_points(vertices, sizes, pixels_per_metre, rows, cols, shift)
+    edges = np.empty((len(vertices), 2, 2))
     start = 0
     for k in range(len(sizes)):
         stop = start + sizes[k]
-        sum_x = sum_y = 0.0
         for v in range(start, stop):
-            points[v, 0] = np.int32(np.rint((vertices[v, 0] * pixels_per_metre + col_offset) * scale))
-            points[v, 1] = np.int32(np.rint((vertices[v, 1] * -pixels_per_metre + row_offset) * scale))
-            sum_x += points[v, 0]
-            sum_y += points[v, 1]
             following = v + 1 if v + 1 < stop else start
             edges[v, 0, 0], edges[v, 0, 1] = vertices[v, 0], vertices[v, 1]
             edges[v, 1, 0], edges[v, 1, 1] = vertices[following, 0], vertices[following, 1]
-        mean_x, mean_y = sum_x / sizes[k], sum_y / sizes[k]
-        low_x = low_y = np.iinfo(np.int64).max
-        high_x = high_y = np.iinfo(np.int64).min
-        for v in range(start, stop):
-            x = points[v, 0] + np.int32(np.sign(mean_x - points[v, 0]))
-            y = points[v, 1] + np.int32(np.sign(mean_y - points[v, 1]))
-            points[v, 0], points[v, 1] = x, y
-            low_x, low_y, high_x, high_y = min(low_x, x), min(low_y, y), max(high_x, x), max(high_y, y)
-        boxes[k, 0] = min(max((low_y >> shift) - 1, 0), rows)
-        boxes[k, 1] = min(max((high_y >> shift) + 2, 0), rows)
-        boxes[k, 2] = min(max((low_x >> shift) - 1, 0), cols)
-        boxes[k, 3] = min(max((high_x >> shift) + 2, 0), cols)
         start = stop
     return points, boxes, edges
