@@ -327,24 +327,29 @@ def test_grid_search_distances_equal_scipys_dijkstra_bit_for_bit():
         assert np.all(pred[~np.isfinite(flat)] == NO_PREDECESSOR)
 
 
-def test_snapping_in_the_room_matches_the_whole_grid_transform():
+def _sparse_planners(rng: np.random.Generator, count: int, points: int):
+    """``count`` planners per grid on random sparse occupancy, each with scipy's whole-grid nearest-free transform
+    and ``points`` random points in the room with their cells: (grid, planner, nearest, xy, i, j)."""
     from scipy.ndimage import distance_transform_edt
 
-    rng = np.random.default_rng(3)
     for grid in (SMALL, LARGE):
-        for _ in range(20):
+        for _ in range(count):
             occupancy = (rng.random(grid.shape) > rng.uniform(0.97, 0.995)).astype(np.uint8)
             planner = PathPlanner(grid, occupancy, LIFT_RADIUS)
             nearest = distance_transform_edt(~planner.free, return_distances=False, return_indices=True)
-            xy = rng.uniform(-0.5, 0.5, size=(300, 2)) * (grid.room_length, grid.room_width)
-            i, j = grid.world_to_pixel(xy)
-            si, sj = planner.snap_many(xy)
-            np.testing.assert_array_equal(si, nearest[0, i, j])
-            np.testing.assert_array_equal(sj, nearest[1, i, j])
-            assert planner.snap(tuple(xy[0])) == (nearest[0, i[0], j[0]], nearest[1, i[0], j[0]])
-            outside = np.array([[2.0, 2.0], [-1.5, 0.1]])  # beyond the room: the whole grid's transform
-            oi, oj = grid.world_to_pixel(outside)
-            np.testing.assert_array_equal(planner.snap_many(outside)[0], nearest[0, oi, oj])
+            xy = rng.uniform(-0.5, 0.5, size=(points, 2)) * (grid.room_length, grid.room_width)
+            yield (grid, planner, nearest, xy, *grid.world_to_pixel(xy))
+
+
+def test_snapping_in_the_room_matches_the_whole_grid_transform():
+    for grid, planner, nearest, xy, i, j in _sparse_planners(np.random.default_rng(3), 20, 300):
+        si, sj = planner.snap_many(xy)
+        np.testing.assert_array_equal(si, nearest[0, i, j])
+        np.testing.assert_array_equal(sj, nearest[1, i, j])
+        assert planner.snap(tuple(xy[0])) == (nearest[0, i[0], j[0]], nearest[1, i[0], j[0]])
+        outside = np.array([[2.0, 2.0], [-1.5, 0.1]])  # beyond the room: the whole grid's transform
+        oi, oj = grid.world_to_pixel(outside)
+        np.testing.assert_array_equal(planner.snap_many(outside)[0], nearest[0, oi, oj])
 
 
 def test_line_is_free_walks_skimages_line():
@@ -393,25 +398,16 @@ def test_windowed_nearest_free_cell_is_the_transforms_even_among_equally_near_ce
 
 
 def test_snapping_a_few_blocked_points_matches_the_whole_grid_transform():
-    from scipy.ndimage import distance_transform_edt
-
-    rng = np.random.default_rng(6)
-    for grid in (SMALL, LARGE):
-        for _ in range(10):
-            occupancy = (rng.random(grid.shape) > rng.uniform(0.97, 0.995)).astype(np.uint8)
-            planner = PathPlanner(grid, occupancy, LIFT_RADIUS)
-            nearest = distance_transform_edt(~planner.free, return_distances=False, return_indices=True)
-            xy = rng.uniform(-0.5, 0.5, size=(40, 2)) * (grid.room_length, grid.room_width)
-            i, j = grid.world_to_pixel(xy)
-            blocked = ~planner.free[i, j]
-            assert blocked.any()
-            for k in np.flatnonzero(blocked):  # one at a time, through windows
-                assert planner.snap(tuple(xy[k])) == (nearest[0, i[k], j[k]], nearest[1, i[k], j[k]])
-            few = xy[np.flatnonzero(blocked)[:3].tolist() + np.flatnonzero(~blocked)[:3].tolist()]
-            fi, fj = grid.world_to_pixel(few)
-            si, sj = planner.snap_many(few)  # a small batch: windows too
-            np.testing.assert_array_equal(si, nearest[0, fi, fj])
-            np.testing.assert_array_equal(sj, nearest[1, fi, fj])
+    for grid, planner, nearest, xy, i, j in _sparse_planners(np.random.default_rng(6), 10, 40):
+        blocked = ~planner.free[i, j]
+        assert blocked.any()
+        for k in np.flatnonzero(blocked):  # one at a time, through windows
+            assert planner.snap(tuple(xy[k])) == (nearest[0, i[k], j[k]], nearest[1, i[k], j[k]])
+        few = xy[np.flatnonzero(blocked)[:3].tolist() + np.flatnonzero(~blocked)[:3].tolist()]
+        fi, fj = grid.world_to_pixel(few)
+        si, sj = planner.snap_many(few)  # a small batch: windows too
+        np.testing.assert_array_equal(si, nearest[0, fi, fj])
+        np.testing.assert_array_equal(sj, nearest[1, fi, fj])
 
 
 def test_predecessor_path_follows_the_search_back_to_its_source():
