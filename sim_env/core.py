@@ -359,10 +359,12 @@ class Simulation:
         c, sn = np.cos(poses[:, 3]), np.sin(poses[:, 3])
         local_x, local_y = c * dx + sn * dy, -sn * dx + c * dy
         inside = (np.abs(local_x) <= OBJECT_HALF + margin) & (np.abs(local_y) <= OBJECT_HALF + margin)
-        for k in np.flatnonzero(inside.any(axis=1))[:1]:  # the first point that lies on an object
-            hits = np.flatnonzero(inside[k])
-            return int(available[hits[np.argmin(np.hypot(dx[k, hits], dy[k, hits]))]])
-        return None
+        on_object = np.flatnonzero(inside.any(axis=1))
+        if len(on_object) == 0:
+            return None
+        k = on_object[0]  # the first point that lies on an object: the nearest of the objects under it
+        hits = np.flatnonzero(inside[k])
+        return int(available[hits[np.argmin(np.hypot(dx[k, hits], dy[k, hits]))]])
 
     @staticmethod
     def forward_point(x: float, y: float, heading: float, forward: float, z: float) -> tuple[float, float, float]:
@@ -373,8 +375,7 @@ class Simulation:
         self._contact_owner[body] = robot
 
     def unregister_robot_body(self, body: int) -> None:
-        if self._contact_owner.get(body) is not OBSTACLE:
-            self._contact_owner.pop(body, None)
+        self._contact_owner.pop(body, None)
 
     def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
         """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).

@@ -33,14 +33,12 @@ def _union(a: Box, b: Box) -> Box:
     return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
 
 
-def _thicken(image: np.ndarray, thickness: int, box: Box | None = None) -> np.ndarray:
-    """Grey-dilate by a disk of radius ``thickness - 1``, in place; only around ``box`` when every non-zero pixel
-    lies in it (the rest stays zero, and values are never negative, so the result is the whole image's dilation)."""
+def _thicken(image: np.ndarray, thickness: int, box: Box) -> np.ndarray:
+    """Grey-dilate by a disk of radius ``thickness - 1`` in place, around ``box``, which holds every non-zero pixel
+    (the rest stays zero, and values are never negative, so the result is the whole image's dilation)."""
     if thickness <= 1:
         return image
     radius = thickness - 1
-    if box is None:
-        return cv2.dilate(image, _kernel(radius))
     if box[1] < box[0]:  # nothing drawn
         return image
     rows, cols = image.shape

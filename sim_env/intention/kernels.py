@@ -61,12 +61,12 @@ def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre)
     roots of summed squares, lengths accumulated in order), so the values agree bit for bit.
 
     Returns the box (first row, last row, first column, last column) of the vertices' cells, which holds every
-    pixel drawn; (0, -1, 0, -1) when nothing is drawn (fewer than two vertices).
+    pixel drawn; an empty box, (rows, -1, cols, -1), when nothing is drawn (fewer than two vertices).
     """
     count = len(path)
-    if count < 2:
-        return 0, -1, 0, -1
     rows, cols = image.shape
+    if count < 2:
+        return rows, -1, cols, -1
     pixels = np.empty((count, 2), np.int64)
     values = np.empty(count)
     travelled = 0.0

@@ -18,16 +18,10 @@ from sim_env.robots.spec import (
     TOP_LENGTH,
     RobotSpec,
 )
-from sim_env.world.physics import World, yaw_quaternion
+from sim_env.world.physics import World, yaw_of, yaw_quaternion
 
 HOOKS_HALF = (0.0035, 0.009, 0.0035)
 HOOKS_MASS = 0.001
-
-
-def yaw_of(quaternion: tuple[float, float, float, float]) -> float:
-    """The heading (rotation about z) of an (x, y, z, w) quaternion."""
-    qx, qy, qz, qw = quaternion
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 class RobotBody:

@@ -90,7 +90,7 @@ class MotionController:
         """Advance one physics tick; returns why the move ended, or None while it goes on."""
         self.ticks += 1
         (x, y, _), (qx, qy, qz, qw) = self._read_base()
-        h = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))  # RobotBody.pose, inlined
+        h = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))  # physics.yaw_of, inlined
         prev = self.prev
         self.prev = (x, y, h)
         if prev is not None:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from enum import IntEnum
 
 import numpy as np
 import pybullet as p
 
-from sim_env.world.physics import REMOVED_POSITION, World
+from sim_env.world.physics import REMOVED_POSITION, World, yaw_of
 
 
 class ObjectStatus(IntEnum):
@@ -57,8 +56,8 @@ class ObjectSet:
         for k in range(len(ids)) if indices is None else np.asarray(indices).tolist():
             row = cached[k]
             if row is None:
-                (x, y, z), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(ids[k], physicsClientId=cid)
-                row = cached[k] = (x, y, z, math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+                (x, y, z), quaternion = p.getBasePositionAndOrientation(ids[k], physicsClientId=cid)
+                row = cached[k] = (x, y, z, yaw_of(quaternion))
             rows.append(row)
         return np.array(rows, dtype=np.float64).reshape(-1, 4)
 

@@ -29,6 +29,12 @@ def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
+def yaw_of(quaternion: tuple[float, float, float, float]) -> float:
+    """The heading (rotation about z) of an (x, y, z, w) quaternion."""
+    qx, qy, qz, qw = quaternion
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 class World:
     """Owns a PyBullet client in DIRECT mode (or GUI) with the reference's default physics settings."""
 
@@ -149,4 +155,4 @@ class World:
         return np.array([p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in bodies]).reshape(-1, 3)
 
 
-__all__ = ["OBJECT_MASS", "OBJECT_SIZE", "REMOVED_POSITION", "World", "yaw_quaternion"]
+__all__ = ["OBJECT_MASS", "OBJECT_SIZE", "REMOVED_POSITION", "World", "yaw_of", "yaw_quaternion"]
