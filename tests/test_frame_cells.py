@@ -74,6 +74,20 @@ def test_points_to_cells_equals_world_to_pixel():
     np.testing.assert_array_equal(points_to_cells(points, rows, cols, float(grid.pixels_per_metre)), i * cols + j)
 
 
+def _numpy_cv_points(grid, xy: np.ndarray) -> np.ndarray:
+    """The numpy formulation the fixed-point kernels must equal: pixel centres at integers, 1/16 px steps."""
+    rows, cols = grid.shape
+    ppm = grid.pixels_per_metre
+    offset = np.array([cols / 2 - 0.5, rows / 2 - 0.5])
+    return np.rint((np.asarray(xy, np.float64) * np.array([ppm, -ppm], np.float64) + offset) * 16).astype(np.int32)
+
+
+def _numpy_fill_points(grid, polygon: np.ndarray) -> np.ndarray:
+    """... each coordinate nudged one step toward the polygon's vertex mean."""
+    pts = _numpy_cv_points(grid, polygon)
+    return pts + np.sign(pts.mean(axis=-2, keepdims=True) - pts).astype(np.int32)
+
+
 def test_moving_shapes_kernel_equals_the_per_polygon_fill_points_boxes_and_edges():
     from sim_env.mapping.grid import MapGrid
     from sim_env.mapping.raster import SHIFT, to_cv_fill_points
@@ -92,7 +106,8 @@ def test_moving_shapes_kernel_equals_the_per_polygon_fill_points_boxes_and_edges
                                              cols, SHIFT)  # fmt: skip
         np.testing.assert_array_equal(edges, polygons_edges(polygons))
         for poly, part, box in zip(polygons, np.split(points, np.cumsum(sizes)[:-1]), boxes, strict=True):
-            expected = to_cv_fill_points(grid, poly)
+            expected = _numpy_fill_points(grid, poly)
+            np.testing.assert_array_equal(to_cv_fill_points(grid, poly), expected)
             np.testing.assert_array_equal(part, expected)
             low, high = expected.min(axis=0) >> SHIFT, expected.max(axis=0) >> SHIFT
             r0, r1 = np.clip([low[1] - 1, high[1] + 2], 0, rows)
@@ -103,12 +118,16 @@ def test_moving_shapes_kernel_equals_the_per_polygon_fill_points_boxes_and_edges
 def test_compiled_fixed_points_equal_to_cv_points():
     from sim_env.mapping.fixed_point import cv_points
     from sim_env.mapping.grid import MapGrid
-    from sim_env.mapping.raster import SHIFT, to_cv_points
+    from sim_env.mapping.raster import SHIFT, to_cv_fill_points, to_cv_points
 
     rng = np.random.default_rng(2)
     for grid in (MapGrid(1.0, 0.5, 96), MapGrid(1.0, 1.0, 768)):
         xy = rng.uniform(-0.8, 0.8, size=(500, 2))
         xy[:50] = np.round(xy[:50] * 96 * 32) / (96 * 32)  # on fixed-point steps: rint's ties
         rows, cols = grid.shape
-        expected = to_cv_points(grid, xy)
+        expected = _numpy_cv_points(grid, xy)
+        np.testing.assert_array_equal(to_cv_points(grid, xy), expected)
+        np.testing.assert_array_equal(to_cv_points(grid, xy[:6].reshape(2, 3, 2)), expected[:6].reshape(2, 3, 2))
+        quads = xy[:400].reshape(100, 4, 2)  # a batch of polygons, each nudged toward its own mean
+        np.testing.assert_array_equal(to_cv_fill_points(grid, quads), _numpy_fill_points(grid, quads))
         np.testing.assert_array_equal(cv_points(xy, float(grid.pixels_per_metre), rows, cols, SHIFT), expected)

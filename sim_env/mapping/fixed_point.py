@@ -1,8 +1,7 @@
-"""Compiled fixed-point OpenCV coordinates of world shapes (numba), for the per-step drawing paths.
-
-They compute exactly what :func:`~sim_env.mapping.raster.to_cv_points` and
-:func:`~sim_env.mapping.raster.to_cv_fill_points` compute with numpy (same floating-point operations, integer sums),
-for many shapes in one call; tests hold them to those functions.
+"""Fixed-point OpenCV coordinates of world shapes, compiled (numba): the one implementation behind
+:func:`~sim_env.mapping.raster.to_cv_points` and :func:`~sim_env.mapping.raster.to_cv_fill_points`, and the camera's
+moving shapes. Many shapes cost one call, which matters on the per-step drawing paths; tests hold the kernels to the
+numpy formulation, ``rint((xy * (ppm, -ppm) + centre offset) * 2**shift)`` nudged toward each vertex mean.
 """
 
 from __future__ import annotations
@@ -13,7 +12,7 @@ from numba import njit
 
 @njit(cache=True, nogil=True)
 def cv_point(x, y, pixels_per_metre, rows, cols, shift):
-    """``to_cv_points`` of one world point: (col, row) in 1 / 2**shift pixels, pixel centres at integers."""
+    """One world point in OpenCV fixed point: (col, row) in 1 / 2**shift pixels, pixel centres at integers."""
     scale = float(1 << shift)
     column = np.int32(np.rint((x * pixels_per_metre + (cols / 2 - 0.5)) * scale))
     row = np.int32(np.rint((y * -pixels_per_metre + (rows / 2 - 0.5)) * scale))
@@ -22,7 +21,7 @@ def cv_point(x, y, pixels_per_metre, rows, cols, shift):
 
 @njit(cache=True, nogil=True)
 def cv_points(xy, pixels_per_metre, rows, cols, shift):
-    """``to_cv_points`` of world points (N, 2): (N, 2) int32."""
+    """World points (N, 2) in OpenCV fixed point: (N, 2) int32."""
     points = np.empty((len(xy), 2), np.int32)
     for v in range(len(xy)):
         points[v, 0], points[v, 1] = cv_point(xy[v, 0], xy[v, 1], pixels_per_metre, rows, cols, shift)
@@ -31,7 +30,7 @@ def cv_points(xy, pixels_per_metre, rows, cols, shift):
 
 @njit(cache=True, nogil=True)
 def fill_points(vertices, sizes, pixels_per_metre, rows, cols, shift):
-    """``to_cv_fill_points`` of polygons back to back in ``vertices`` (N, 2) world metres, ``sizes`` (P,) vertices
+    """The fill points of polygons back to back in ``vertices`` (N, 2) world metres, ``sizes`` (P,) vertices
     each: (N, 2) int32, each coordinate nudged one step toward its polygon's vertex mean. Also the pixel boxes
     (P, 4) (first row, stop row, first column, stop column) their fills can touch, one pixel of slack around,
     clipped to the (rows, cols) raster."""

@@ -15,25 +15,25 @@ from sim_env.mapping.grid import MapGrid
 from sim_env.robots.spec import BACKPACK_OFFSET, BACKPACK_RADIUS, HALF_WIDTH, OBJECT_HALF, RobotSpec
 
 SHIFT = 4  # fixed-point bits for cv2 drawing: 1/16 px precision
-_SCALE = 1 << SHIFT
 
 
 def to_cv_points(grid: MapGrid, xy: np.ndarray) -> np.ndarray:
     """World xy (..., 2) -> fixed-point OpenCV (x=col, y=row) coordinates, pixel centres at integers."""
-    rows, cols = grid.shape
-    ppm = grid.pixels_per_metre
     xy = np.asarray(xy, dtype=np.float64)
-    offset = np.array([cols / 2 - 0.5, rows / 2 - 0.5])
-    flip = np.array([ppm, -ppm], dtype=np.float64)
-    return np.rint((xy * flip + offset) * _SCALE).astype(np.int32)
+    rows, cols = grid.shape
+    flat = cv_points(np.ascontiguousarray(xy.reshape(-1, 2)), float(grid.pixels_per_metre), rows, cols, SHIFT)
+    return flat.reshape(xy.shape)
 
 
 def to_cv_fill_points(grid: MapGrid, polygons: np.ndarray) -> np.ndarray:
     """Fixed-point OpenCV points of world polygons (..., k, 2), each coordinate nudged one fixed-point step
     (1/16 px) toward its polygon's vertex mean, so a fill covers the cells whose centres lie inside."""
-    pts = to_cv_points(grid, polygons)
-    mean = pts.mean(axis=-2, keepdims=True)
-    return pts + np.sign(mean - pts).astype(np.int32)
+    polygons = np.asarray(polygons, dtype=np.float64)
+    rows, cols = grid.shape
+    k = polygons.shape[-2]
+    flat = np.ascontiguousarray(polygons.reshape(-1, 2))
+    points, _ = fill_points(flat, np.full(len(flat) // k, k), float(grid.pixels_per_metre), rows, cols, SHIFT)
+    return points.reshape(polygons.shape)
 
 
 def fill_polygons(image: np.ndarray, grid: MapGrid, polygons: Iterable[np.ndarray], value: float) -> np.ndarray:
@@ -96,18 +96,14 @@ def robot_footprint(spec: RobotSpec, pose: tuple[float, float, float], carrying:
 
 
 def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
-    """Painters for several footprints, with every coordinate converted in two compiled calls.
+    """Painters for several footprints, with every coordinate converted in two calls.
 
     Returns one callable per footprint, ``paint(image, value)``, that fills it in place.
     """
     if not footprints:
         return []
-    rows, cols = grid.shape
-    ppm = float(grid.pixels_per_metre)
-    quads = np.concatenate([f.quads for f in footprints])
-    # to_cv_fill_points / to_cv_points, compiled: this runs at every observation.
-    quads = fill_points(quads.reshape(-1, 2), np.full(len(quads), 4), ppm, rows, cols, SHIFT)[0].reshape(-1, 4, 2)
-    centers = cv_points(np.array([f.disk_center for f in footprints]), ppm, rows, cols, SHIFT).tolist()
+    quads = to_cv_fill_points(grid, np.concatenate([f.quads for f in footprints]))
+    centers = to_cv_points(grid, np.array([f.disk_center for f in footprints])).tolist()
     counts = np.cumsum([0] + [len(f.quads) for f in footprints]).tolist()
     scale = grid.pixels_per_metre * (1 << SHIFT)
     fill, circle = cv2.fillConvexPoly, cv2.circle
