@@ -68,7 +68,7 @@ def _rescue(**kwargs: Any):
 def _register() -> None:
     import pettingzoo
 
-    for env_id, entry in (("sim_env/Foraging-v0", _foraging), ("sim_env/Rescue-v0", _rescue)):
+    for env_id, entry in (("sim_env/Foraging-v1", _foraging), ("sim_env/Rescue-v1", _rescue)):
         if env_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", env_id, entry_point=entry)
 

@@ -40,6 +40,8 @@ agent's view of the final state.
 paper experiment name as the first argument.
 
 ## Version History
+- v1: a move that touches an obstacle and another robot in the same tick is penalised for both and counts both
+  (v0 gave only the robot collision).
 - v0: initial release (ground-truth observations, intention inputs).
 """
 

@@ -23,5 +23,5 @@ def test_version_and_registration():
     import sim_env
 
     assert sim_env.__version__
-    assert "sim_env/Foraging-v0" in pettingzoo.parallel_registry
-    assert "sim_env/Rescue-v0" in pettingzoo.parallel_registry
+    assert "sim_env/Foraging-v1" in pettingzoo.parallel_registry
+    assert "sim_env/Rescue-v1" in pettingzoo.parallel_registry

@@ -52,9 +52,9 @@ def test_single_robot_team_passes_the_parallel_api():
 
 
 def test_registered_ids_make_envs():
-    env = pettingzoo.make("parallel", "sim_env/Foraging-v0", team="pushing_4", layout="small_empty")
+    env = pettingzoo.make("parallel", "sim_env/Foraging-v1", team="pushing_4", layout="small_empty")
     assert env.possible_agents == ["pushing_0", "pushing_1", "pushing_2", "pushing_3"]
-    rescue = pettingzoo.make("parallel", "sim_env/Rescue-v0", layout="large_empty")
+    rescue = pettingzoo.make("parallel", "sim_env/Rescue-v1", layout="large_empty")
     assert rescue.possible_agents[0] == "rescue_0"
     assert rescue.channel_names() == ("overhead", "agents", "agent_distance")
 

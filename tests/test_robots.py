@@ -142,6 +142,17 @@ def test_robot_collision_penalises_the_moving_robot(scenario):
     assert penalty == -1.0
 
 
+def test_touching_an_obstacle_and_a_robot_in_one_tick_is_penalised_for_both(scenario):
+    s = scenario("lifting_1").place(robots=[((0.0, 0.0), 0.0)])
+    robot = s.sim.robots[0]
+    robot.controller._collision_check = lambda x, y: (True, True)  # both kinds of contact in the same tick
+    *_, infos = s.act((0.2, 0.0))
+    terms, team = infos[robot.name]["reward_terms"], infos[robot.name]["team"]
+    assert (terms["obstacle_collision"], terms["robot_collision"]) == (-0.25, -1.0)
+    assert (team["obstacle_collisions"], team["robot_collisions"]) == (1, 1)
+    assert (robot.stats["obstacle_collisions"], robot.stats["robot_collisions"]) == (1, 1)
+
+
 def test_objects_pushed_into_the_receptacle_are_removed_and_counted(scenario):
     s = scenario("pushing_1").place(robots=[((0.15, 0.4), 0.0)], objects=[((0.25, 0.4), 0.0)])
     sim, robot = s.sim, s.sim.robots[0]

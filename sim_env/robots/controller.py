@@ -71,6 +71,7 @@ class MotionController:
         # Bound once: they run every tick (C callables, see RobotBody).
         self._read_base, self._set_drive_target = body.read_base, body.set_drive_target
         self.plan: Plan | None = None
+        self.collisions = (False, False)
 
     def start(self, plan: Plan) -> None:
         self.plan = plan
@@ -82,6 +83,7 @@ class MotionController:
         self.index = 1
         self.ticks = 0
         self.turn_streak = 0
+        self.collisions = (False, False)  # (obstacle, robot) contacts of the tick that ended the move
         self.prev: tuple[float, float, float] | None = None
         x, y, _ = self.body.pose()
         self.start_xy = (x, y)
@@ -101,10 +103,9 @@ class MotionController:
             # Contacts in the first 5 mm are ignored so a robot can turn away from a wall it starts against.
             if not_moving or math.hypot(x - self.start_xy[0], y - self.start_xy[1]) > COLLISION_GATE:
                 obstacle, robot = self._collision_check(x, y)
-                if robot:
-                    return EndReason.ROBOT_COLLISION
-                if obstacle:
-                    return EndReason.OBSTACLE_COLLISION
+                if obstacle or robot:
+                    self.collisions = (obstacle, robot)  # both can happen in one tick; both are penalised
+                    return EndReason.ROBOT_COLLISION if robot else EndReason.OBSTACLE_COLLISION
             if self.ticks > MAX_ACTION_TICKS:
                 return EndReason.TICK_LIMIT
             if not_moving:

@@ -120,10 +120,13 @@ class Robot:
     def _end_move(self, reason: EndReason) -> None:
         weights = self.sim.config.rewards
         if reason in (EndReason.OBSTACLE_COLLISION, EndReason.ROBOT_COLLISION):
-            term = reason.value
-            self.rewards.add(term, collision_penalty(term, weights))
-            self.stats[term + "s"] += 1
-            self.sim.team_stats[term + "s"] += 1
+            # Each kind of contact is penalised once per move, and both apply when both happened in the same tick.
+            touched = zip((EndReason.OBSTACLE_COLLISION.value, EndReason.ROBOT_COLLISION.value),
+                          self.controller.collisions, strict=True)  # fmt: skip
+            for term in (term for term, hit in touched if hit):
+                self.rewards.add(term, collision_penalty(term, weights))
+                self.stats[term + "s"] += 1
+                self.sim.team_stats[term + "s"] += 1
             self.state = RobotState.IDLE
             return
         wait = 0
