@@ -1,16 +1,21 @@
-"""Learner throughput and memory: updates per second of ``paper`` and ``fast``, replay memory, training speed.
+"""Learner throughput and memory, each figure beside the same run's baseline: the learner as it was first built.
 
-    python -m benchmarks.bench_learner [--paper-updates N] [--fast-updates N] [--train-steps N]
-                                       [--workers 1 2 4] [--output PATH]
+    python -m benchmarks.bench_learner [--paper-updates N] [--fast-updates N] [--train-steps N] [--rounds N]
+                                       [--workers 2] [--output PATH]
 
-* Updates per second at batch 32: one full double-DQN step (three forward passes, one backward, the SGD step) of
-  each network on the CPU, and on the GPU when there is one (with mixed precision). Goal: ``fast`` at least 20x
-  ``paper`` per update.
-* Replay memory: 10,000 macro-transitions of a 5-channel lifting team (``lifting_4-small_divider-ours``; real
-  observations from a random-action episode, cycled) in the compressed float16 buffer, against the reference's
-  float32 arrays (1.5 GB at C = 4, 1.84 GB at C = 5). Goal: at most a quarter of the reference.
-* Training decisions per second, end to end (env, acting, stitching, updates every 4 decisions) with 1, 2 and N env
-  workers on ``lifting_4-small_empty-ours`` with the ``fast`` network.
+* Updates per second at batch 32 on the CPU (one full double-DQN step: three forward passes, one backward, the
+  SGD step, sampling included) of ``paper`` and ``fast``, each in the baseline precision and layout (float32,
+  contiguous) and in the current one (channels-last, bfloat16 autocast where the CPU has it natively). Goal: the
+  ``paper`` network's CPU update at least 2x faster than its baseline. On CUDA, both networks with mixed precision.
+* Training decisions per second, end to end, on ``lifting_4-small_empty-ours`` at the paper's update ratio (one
+  batch-32 update every 4 decisions) with the ``fast`` network: the baseline path (the first CPU network
+  ``fast_fullres``, float32, contiguous, sequential loop, one env in the learner's process, PyTorch on every core)
+  against the current defaults, the overlapped loop, and more env workers. Configurations alternate in rounds and
+  each keeps its best round, so a slow stretch of the shared machine hits all of them alike. Goal: the current
+  defaults at least 3x the baseline.
+* Where one training decision's time goes (the trainer's timed sections), for the baseline and the current path.
+* Replay memory: 10,000 macro-transitions of a 5-channel lifting team (real observations from a random-action
+  episode, cycled) in the compressed float16 buffer, against the reference's float32 arrays. Goal: at most 1/4.
 """
 
 from __future__ import annotations
@@ -35,13 +40,21 @@ from marl_agents.config import train_config
 from marl_agents.learner import TypeLearner
 from marl_agents.memory import trim_heap
 from marl_agents.replay import add_transitions, make_replay_buffer
-from marl_agents.train import Trainer
+from marl_agents.trainer import Trainer, learner_threads
 from marl_agents.transitions import MacroTransition
 
 DEFAULT_OUTPUT = Path("benchmarks/results/bench_learner.json")
 REFERENCE_BUFFER_BYTES_C4 = 10_000 * 4 * 96 * 96 * 4  # float32 states, s and s' shared: about 1.5 GB
-FAST_SPEEDUP_GOAL = 20.0
+TRAINING_SPEEDUP_GOAL = 3.0
+PAPER_UPDATE_SPEEDUP_GOAL = 2.0
 MEMORY_FRACTION_GOAL = 0.25
+TRAINING_EXPERIMENT = "lifting_4-small_empty-ours"
+CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+# The learner as first built: its network, float32, contiguous tensors, no overlap, one env in this process.
+BASELINE = {"network": "fast_fullres", "amp": False, "channels_last": False, "overlap_updates": False,
+            "torch_threads": CORES}  # fmt: skip
+UPDATE_MODES = {"baseline": {"amp": False, "channels_last": False}, "current": {}}
 
 
 def _rss_bytes() -> int:
@@ -49,9 +62,10 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def updates_per_second(network: str, device: torch.device, updates: int, amp: bool = True) -> float:
+def updates_per_second(network: str, device: torch.device, updates: int, **overrides: Any) -> float:
     """Full double-DQN updates per second at batch 32 on a 5-channel, 2-action-channel learner."""
-    cfg = train_config("lifting_4-small_divider-ours", network=network, amp=amp, buffer_size=64)
+    cfg = train_config("lifting_4-small_divider-ours", network=network, buffer_size=64, **overrides)
+    torch.set_num_threads(CORES)
     learner = TypeLearner("lifting", 5, 2, cfg, device)
     rng = np.random.default_rng(0)
     transitions = [
@@ -60,7 +74,7 @@ def updates_per_second(network: str, device: torch.device, updates: int, amp: bo
         for _ in range(64)
     ]  # fmt: skip
     learner.store(transitions)
-    learner.update()  # warm-up (allocations, cuDNN autotuning)
+    learner.update()  # warm-up (allocations, oneDNN primitives, cuDNN autotuning)
     if device.type == "cuda":
         torch.cuda.synchronize()
     start = time.perf_counter()
@@ -126,41 +140,59 @@ def replay_memory(capacity: int = 10_000, distinct: int = 300) -> dict[str, Any]
     }
 
 
-def training_speed(workers: int, steps: int) -> dict[str, Any]:
-    """End-to-end training decisions per second after a 40-step warm-up, ``fast`` network, updates every 4."""
-    cfg = train_config("lifting_4-small_empty-ours", network="fast", num_workers=workers, warmup_decisions=40,
-                       total_decisions=steps, checkpoint_every=10**9)  # fmt: skip
+def training_speed(steps: int, **overrides: Any) -> dict[str, Any]:
+    """Training decisions per second after a 40-decision warm-up (whose transitions fill the buffer), and the
+    shares of the timed decision spent in each of the trainer's sections."""
+    cfg = train_config(TRAINING_EXPERIMENT, warmup_decisions=40, total_decisions=steps, checkpoint_every=10**9,
+                       **{"network": "fast", **overrides})  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, Path(tmp), progress=False, tensorboard=False)
         try:
             while trainer.step < cfg.warmup_decisions:
                 trainer._one_step()
+            before = dict(trainer.timings)
             start = time.perf_counter()
             while trainer.step < cfg.total_steps:
                 trainer._one_step()
+            trainer._finish_updates()
             elapsed = time.perf_counter() - start
+            sections = {k: v - before.get(k, 0.0) for k, v in trainer.timings.items()}
         finally:
             trainer.close()
-    return {"workers": workers, "decisions": steps, "seconds": elapsed, "decisions_per_s": steps / elapsed}
+    sections = {k: v for k, v in sections.items() if v > 0}
+    sections["rest"] = max(0.0, elapsed - sum(sections.values()))
+    return {"decisions": steps, "seconds": elapsed, "decisions_per_s": steps / elapsed, "threads": trainer.threads,
+            "ms_per_decision": {k: 1000 * v / steps for k, v in sorted(sections.items())}}  # fmt: skip
+
+
+def training_configurations(workers: Sequence[int]) -> dict[str, dict[str, Any]]:
+    configs = {"baseline": BASELINE, "current": {}, "overlapped": {"overlap_updates": True}}
+    for n in workers:
+        configs[f"current, {n} env workers"] = {"num_workers": n}
+    return configs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_learner", description=__doc__.split("\n")[0])
-    parser.add_argument("--paper-updates", type=int, default=2, help="timed paper-network updates (CPU)")
-    parser.add_argument("--fast-updates", type=int, default=20, help="timed fast-network updates (CPU)")
-    parser.add_argument("--train-steps", type=int, default=120, help="timed training decisions per worker count")
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4], help="env worker counts to time")
+    parser.add_argument("--paper-updates", type=int, default=2, help="timed paper-network updates per mode (CPU)")
+    parser.add_argument("--fast-updates", type=int, default=20, help="timed fast-network updates per mode (CPU)")
+    parser.add_argument("--train-steps", type=int, default=240, help="timed training decisions per round")
+    parser.add_argument("--rounds", type=int, default=2, help="alternating rounds of the training configurations")
+    parser.add_argument("--workers", type=int, nargs="*", default=[2], help="env worker counts to time as well")
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args(argv)
     cpu = torch.device("cpu")
-    results: dict[str, Any] = {"updates_per_s": {}}
+    results: dict[str, Any] = {"updates_per_s": {}, "update_speedup": {}}
     for network, n in (("fast", args.fast_updates), ("paper", args.paper_updates)):
-        rate = updates_per_second(network, cpu, n)
-        results["updates_per_s"][f"{network}/cpu"] = rate
-        print(f"{network:5s} cpu : {rate:8.3f} updates/s ({1 / rate:.3f} s per batch-32 update)", flush=True)
-    speedup = results["updates_per_s"]["fast/cpu"] / results["updates_per_s"]["paper/cpu"]
-    results["fast_over_paper_cpu"] = speedup
-    print(f"fast / paper per update on the CPU: {speedup:.1f}x (goal >= {FAST_SPEEDUP_GOAL:.0f}x)", flush=True)
+        for mode, overrides in UPDATE_MODES.items():
+            rate = updates_per_second(network, cpu, n, **overrides)
+            results["updates_per_s"][f"{network}/cpu/{mode}"] = rate
+            print(f"{network:5s} cpu {mode:8s}: {rate:8.3f} updates/s ({1 / rate:.3f} s per batch-32 update)",
+                  flush=True)  # fmt: skip
+        ups = results["updates_per_s"]
+        results["update_speedup"][network] = ups[f"{network}/cpu/current"] / ups[f"{network}/cpu/baseline"]
+    print(f"paper network CPU update, current / baseline: {results['update_speedup']['paper']:.2f}x "
+          f"(goal >= {PAPER_UPDATE_SPEEDUP_GOAL:.0f}x)", flush=True)  # fmt: skip
     if torch.cuda.is_available():
         gpu = torch.device("cuda")
         for network in ("fast", "paper"):
@@ -173,14 +205,31 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{memory['mib']:.1f} MiB ({memory['compressed_mib']:.1f} MiB of compressed tensors) "
           f"= {memory['fraction_of_reference']:.3f} of the reference's {memory['reference_mib_float32']:.0f} MiB "
           f"(goal <= {MEMORY_FRACTION_GOAL})", flush=True)  # fmt: skip
-    results["training"] = []
-    for workers in args.workers:
-        row = training_speed(workers, args.train_steps)
-        results["training"].append(row)
-        print(f"training, {workers} env worker(s): {row['decisions_per_s']:.2f} decisions/s", flush=True)
+    configs = training_configurations(args.workers)
+    best: dict[str, dict[str, Any]] = {}
+    for round_ in range(args.rounds):
+        for name, overrides in configs.items():
+            row = training_speed(args.train_steps, **overrides)
+            print(f"round {round_ + 1}, {name}: {row['decisions_per_s']:.2f} decisions/s "
+                  f"({row['threads']} torch threads)", flush=True)  # fmt: skip
+            if name not in best or row["decisions_per_s"] > best[name]["decisions_per_s"]:
+                best[name] = {"configuration": name, "overrides": overrides, **row}
+    base = best["baseline"]["decisions_per_s"]
+    for row in best.values():
+        row["over_baseline"] = row["decisions_per_s"] / base
+    results["training"] = list(best.values())
+    results["training_speedup"] = best["current"]["over_baseline"]
+    print(f"training decisions/s, current / baseline: {results['training_speedup']:.2f}x "
+          f"(goal >= {TRAINING_SPEEDUP_GOAL:.0f}x)")  # fmt: skip
+    for name in ("baseline", "current"):
+        shares = ", ".join(f"{k} {v:.1f}" for k, v in best[name]["ms_per_decision"].items())
+        print(f"ms per training decision, {name}: {shares}")
     args.output.parent.mkdir(parents=True, exist_ok=True)
     payload = {"benchmark": "bench_learner", "timestamp": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-               "machine": {**machine_info(), "torch": torch.__version__, "threads": torch.get_num_threads()},
+               "machine": {**machine_info(), "torch": torch.__version__, "cores": CORES,
+                           "default_learner_threads": learner_threads(train_config(TRAINING_EXPERIMENT))},
+               "goals": {"training_speedup": TRAINING_SPEEDUP_GOAL, "paper_update_speedup": PAPER_UPDATE_SPEEDUP_GOAL,
+                         "memory_fraction": MEMORY_FRACTION_GOAL},
                "settings": vars(args) | {"output": str(args.output)}, "results": results}  # fmt: skip
     args.output.write_text(json.dumps(payload, indent=2) + "\n")
     print(f"wrote {args.output}")

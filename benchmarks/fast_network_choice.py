@@ -24,7 +24,7 @@ import torch
 from benchmarks.bench_learner import updates_per_second
 from marl_agents import networks
 from marl_agents.config import train_config
-from marl_agents.train import Trainer
+from marl_agents.trainer import Trainer
 
 OUTPUT = Path("benchmarks/results/fast_network_choice.json")
 
@@ -33,7 +33,7 @@ def one_width(width: int, decisions: int, seed: int) -> dict:
     networks.NETWORKS["fast"] = functools.partial(networks.FastFCN, width=width)
     update_s = 1.0 / updates_per_second("fast", torch.device("cpu"), 10)
     config = train_config("rescue_1-small_empty-base", network="fast", total_decisions=decisions,
-                          warmup_decisions=max(1, round(0.025 * decisions)), checkpoint_every=10**9,
+                          checkpoint_every=10**9,
                           target_update_every=max(10, decisions // 10), seed=seed)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(config, Path(tmp), progress=False, tensorboard=False)

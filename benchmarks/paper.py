@@ -28,7 +28,7 @@ import sim_env
 from benchmarks.paper_values import TABLES
 from marl_agents.config import ConfigError, parse_overrides, train_config
 from marl_agents.evaluate import evaluate_run
-from marl_agents.train import resolve_device, train_or_resume
+from marl_agents.trainer import resolve_device, train_or_resume
 
 PRESETS = {"foraging": "I", "rescue": "II", "comparisons": "III"}
 DEFAULT_RUNS = Path("runs/paper")

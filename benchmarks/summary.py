@@ -34,21 +34,23 @@ def summarize(env: dict, learner: dict) -> dict:
             "goal_outside_physics": goal["max_outside_physics"], "peak_mib": r["hwm_mib"],
         })  # fmt: skip
     lr = learner["results"]
-    ups = lr["updates_per_s"]
-    speedup = lr["fast_over_paper_cpu"]
-    rows.append({"what": "fast / paper network, updates per second at batch 32 (CPU)", "value": speedup,
-                 "unit": "x", "reference": None, "ratio": speedup, "goal": 20.0})  # fmt: skip
-    for key, value in ups.items():
+    goals = learner["goals"]
+    for key, value in lr["updates_per_s"].items():
         rows.append({"what": f"{key} updates per second (batch 32)", "value": value, "unit": "updates/s",
-                     "reference": 0.1 if key == "paper/cpu" else None, "ratio": None, "goal": None})  # fmt: skip
+                     "reference": 0.1 if key.startswith("paper/cpu") else None, "ratio": None,
+                     "goal": None})  # fmt: skip
+    paper = lr["update_speedup"]["paper"]
+    rows.append({"what": "paper network CPU update, current / baseline", "value": paper, "unit": "x",
+                 "reference": None, "ratio": paper, "goal": goals["paper_update_speedup"]})  # fmt: skip
     memory = lr["replay_memory"]
     rows.append({"what": f"replay memory, {memory['transitions']} transitions x {memory['channels']} channels",
                  "value": memory["mib"], "unit": "MiB", "reference": memory["reference_mib_float32"],
                  "ratio": memory["fraction_of_reference"], "goal": memory["goal_fraction"]})  # fmt: skip
     for t in lr["training"]:
-        rows.append({"what": f"training decisions per second, {t['workers']} env worker(s), fast network",
-                     "value": t["decisions_per_s"], "unit": "decisions/s", "reference": None, "ratio": None,
-                     "goal": None})  # fmt: skip
+        current = t["configuration"] == "current"
+        rows.append({"what": f"training decisions per second, {t['configuration']}", "value": t["decisions_per_s"],
+                     "unit": "decisions/s", "reference": None, "ratio": t["over_baseline"],
+                     "goal": goals["training_speedup"] if current else None})  # fmt: skip
     profile = [{"what": f"{r['config']} ({r['observations']})", **r["time_shares"]}
                for r in env["results"] if r.get("time_shares")]  # fmt: skip
     return {"env_timestamp": env["timestamp"], "learner_timestamp": learner["timestamp"], "machine": env["machine"],

@@ -8,37 +8,39 @@ whose output is the spatial action map; macro-transitions stitched from the env'
 >>> Trainer(config, "runs/rescue").train()  # doctest: +SKIP
 
 Commands: ``marl-train``, ``marl-eval``, ``marl-enjoy`` (and ``python -m marl_agents.<train|evaluate|enjoy>``).
+Names are imported on first use, so the commands' ``--help`` does not wait for PyTorch.
 """
 
-from marl_agents.checkpoint import CheckpointError
-from marl_agents.config import ConfigError, TrainConfig, parse_overrides, schedule, train_config
-from marl_agents.learner import TypeLearner
-from marl_agents.networks import NETWORKS, build_network
-from marl_agents.policy import TeamPolicy
-from marl_agents.transitions import MacroTransition, MacroTransitionStitcher
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "CheckpointError": "marl_agents.checkpoint",
+    "ConfigError": "marl_agents.config",
+    "TrainConfig": "marl_agents.config",
+    "parse_overrides": "marl_agents.config",
+    "schedule": "marl_agents.config",
+    "train_config": "marl_agents.config",
+    "TypeLearner": "marl_agents.learner",
+    "NETWORKS": "marl_agents.networks",
+    "build_network": "marl_agents.networks",
+    "TeamPolicy": "marl_agents.policy",
+    "MacroTransition": "marl_agents.transitions",
+    "MacroTransitionStitcher": "marl_agents.transitions",
+    "Trainer": "marl_agents.trainer",
+    "TrainingInterrupted": "marl_agents.trainer",
+}
 
 
 def __getattr__(name: str):
-    # Lazy, so that `python -m marl_agents.train` does not import its own module twice.
-    if name == "Trainer":
-        from marl_agents.train import Trainer
-
-        return Trainer
-    raise AttributeError(f"module 'marl_agents' has no attribute {name!r}")
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'marl_agents' has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)
 
 
-__all__ = [
-    "NETWORKS",
-    "CheckpointError",
-    "ConfigError",
-    "MacroTransition",
-    "MacroTransitionStitcher",
-    "TeamPolicy",
-    "TrainConfig",
-    "Trainer",
-    "TypeLearner",
-    "build_network",
-    "parse_overrides",
-    "schedule",
-    "train_config",
-]
+def __dir__() -> list[str]:
+    return sorted(_EXPORTS)
+
+
+__all__ = sorted(_EXPORTS)

@@ -14,8 +14,6 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-import torch
-
 FORMAT = "marl_agents.checkpoint/1"
 
 
@@ -24,6 +22,8 @@ class CheckpointError(ValueError):
 
 
 def save_atomic(payload: dict[str, Any], path: Path) -> None:
+    import torch  # here, not at import: the commands' --help stays instant
+
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
@@ -40,6 +40,8 @@ def save_atomic(payload: dict[str, Any], path: Path) -> None:
 
 def load_checked(path: Path, *, kind: str, experiment: str | None = None) -> dict[str, Any]:
     """Load ``path`` safely and check it is a ``kind`` checkpoint (of ``experiment`` when given)."""
+    import torch
+
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}")

@@ -12,7 +12,10 @@ reference's sweep list (0.75 for one robot, 0.85 for teams; rescue 0.2 and 0.35)
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
+import itertools
 import types
 import typing
 from collections.abc import Iterable, Mapping
@@ -22,15 +25,13 @@ from typing import Any
 
 import yaml
 
-from marl_agents.networks import NETWORKS
-from sim_env import experiment_settings
-
 # Per-robot budgets (reference §8.3): the team budget is this times the robot count, for the costliest type present.
 _BUDGET_PER_ROBOT = {"lifting": 40_000, "throwing": 40_000, "pushing": 60_000, "rescue": 3_750}
 # The reference's gamma list and start indices (lifting / pushing / throwing at 0.75, rescue at 0.2; +1 for teams).
 _GAMMAS = (0.2, 0.35, 0.5, 0.65, 0.75, 0.85)
 _GAMMA_START = {"lifting": 4, "throwing": 4, "pushing": 4, "rescue": 0}
 
+WARMUP_FRACTION = 0.025  # the warm-up, in random decisions before the budget, as a fraction of the budget
 DISCOUNTS = ("constant", "smdp")
 DEVICES = ("auto", "cpu", "cuda")
 
@@ -44,35 +45,72 @@ class TrainConfig:
     """Everything a training run needs; saved next to the run as ``config.yaml``."""
 
     experiment: str
+    """A paper experiment name (``sim_env.experiments()``), e.g. rescue_1-small_empty-base."""
     network: str = "paper"
+    """Q-network: paper (the ResNet-18 FCN, for GPUs), fast (for CPUs) or fast_fullres (the first CPU network)."""
     total_decisions: int = 160_000
+    """The budget in team decisions (env steps), after the warm-up; the paper's per experiment by default."""
     warmup_decisions: int = 4_000
+    """Random decisions before the budget, with no updates; 1/40 of total_decisions unless given."""
     batch_size: int = 32
+    """Transitions per update."""
     buffer_size: int = 10_000
+    """Replay capacity per robot type (FIFO)."""
     lr: float = 0.01
+    """SGD learning rate."""
     momentum: float = 0.9
+    """SGD momentum."""
     weight_decay: float = 1e-4
+    """SGD weight decay."""
     grad_clip: float = 100.0
+    """Gradient norm clip of the Q-network."""
     exploration_fraction: float = 0.1
+    """Fraction of the budget over which epsilon decays linearly from 1 to final_epsilon."""
     final_epsilon: float = 0.01
+    """Epsilon after the decay."""
     train_every: int = 4
+    """Decisions between updates (each robot type updates once); the team's robot count by default."""
     target_update_every: int = 1000
+    """Decisions between target network copies, counted from the first (warm-up included)."""
     gamma: float = 0.85
-    discount: str = "constant"  # "smdp": gamma ** (duration_ticks / smdp_ticks_per_step)
+    """Discount per macro-transition (the paper's per experiment by default)."""
+    discount: str = "constant"
+    """constant: gamma per macro-transition (the paper); smdp: gamma ** (duration_ticks / smdp_ticks_per_step)."""
     smdp_ticks_per_step: float = 30.0
-    bootstrap_truncation: bool = False  # the reference treats the inactivity cutoff as terminal
+    """Ticks that count as one discount step with discount=smdp."""
+    bootstrap_truncation: bool = False
+    """Bootstrap through the inactivity cutoff (the authors' code treats it as terminal)."""
     predicted_intention_fraction: float = 0.9
+    """Predicted-intention runs act on the ground-truth intention map for this fraction of the budget."""
     num_workers: int = 1
+    """Env worker processes, stepped round robin (one decision per worker per turn)."""
     seed: int = 0
+    """Seeds the networks, the exploration and every env worker's episodes."""
     device: str = "auto"
-    amp: bool = True  # mixed precision, used on CUDA only
+    """auto (CUDA if present), cpu or cuda."""
+    amp: bool = True
+    """Mixed-precision updates: float16 with a gradient scaler on CUDA, bfloat16 on CPUs that have it natively."""
+    channels_last: bool = True
+    """Networks and batches in channels-last layout (faster convolutions on CPUs and GPUs)."""
+    overlap_updates: bool = False
+    """Updates run in a background thread while the team acts on the weights of the update before (for GPUs and
+    many cores; on two CPU cores the sequential loop with both cores per update is as fast)."""
+    torch_threads: int = 0
+    """PyTorch threads of the learner process; 0 chooses the cores left after env workers and acting."""
     checkpoint_every: int = 1000
+    """Decisions between checkpoints (and policy snapshots)."""
     eval_episodes: int = 20
+    """Test episodes of marl-eval."""
     eval_epsilon: float = 0.01
+    """Epsilon of test episodes (the paper's evaluation acts with 0.01, not greedily)."""
     env: Mapping[str, Any] = field(default_factory=dict)
+    """Env keywords on top of the experiment's (env.<name>=value on the command line)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "env", types.MappingProxyType(dict(self.env)))
+        from marl_agents.networks import NETWORKS
+        from sim_env import experiment_settings  # here, not at import: --help stays instant
+
         experiment_settings(self.experiment)  # raises with the valid names if unknown
         _choice("network", self.network, NETWORKS)  # the registry, so a registered network is accepted
         _choice("discount", self.discount, DISCOUNTS)
@@ -81,6 +119,8 @@ class TrainConfig:
                      "num_workers", "checkpoint_every", "eval_episodes"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if self.torch_threads < 0:
+            raise ConfigError(f"torch_threads must be >= 0 (0 chooses from the cores), got {self.torch_threads}")
         if self.warmup_decisions < 0:
             raise ConfigError(f"warmup_decisions must be >= 0, got {self.warmup_decisions}")
         if self.buffer_size < self.batch_size:
@@ -113,6 +153,8 @@ def _choice(name: str, value: Any, valid: Iterable[str]) -> None:
 
 def schedule(experiment: str) -> dict[str, Any]:
     """The paper's schedule for an experiment name (budget, warm-up, train frequency, gamma)."""
+    from sim_env import experiment_settings
+
     settings = experiment_settings(experiment)
     team = settings["team"]
     kinds = [kind for kind, _ in team]
@@ -122,7 +164,7 @@ def schedule(experiment: str) -> dict[str, Any]:
     gamma_index = min(_GAMMA_START[k] for k in kinds) + (1 if n_robots > 1 else 0)
     return {
         "total_decisions": total,
-        "warmup_decisions": round(0.025 * total),
+        "warmup_decisions": warmup_for(total),
         "train_every": n_robots,
         "gamma": _GAMMAS[gamma_index],
     }
@@ -166,8 +208,21 @@ def from_dict(values: Mapping[str, Any]) -> TrainConfig:
 
 
 def train_config(experiment: str, **overrides: Any) -> TrainConfig:
-    """The paper's settings for ``experiment``, with ``overrides`` on top (any :class:`TrainConfig` field)."""
-    return from_dict({"experiment": experiment, **schedule(experiment), **overrides})
+    """The paper's settings for ``experiment``, with ``overrides`` on top (any :class:`TrainConfig` field).
+
+    The warm-up follows the budget: overriding ``total_decisions`` alone gives a warm-up of 1/40 of the new budget.
+    """
+    paper = schedule(experiment)
+    if "total_decisions" in overrides and "warmup_decisions" not in overrides:
+        paper["warmup_decisions"] = warmup_for(overrides["total_decisions"])
+    return from_dict({"experiment": experiment, **paper, **overrides})
+
+
+def warmup_for(total_decisions: Any) -> Any:
+    """The paper's random warm-up for a budget: 1/40 of it (left as it is if it is not a number: validation says)."""
+    if isinstance(total_decisions, bool) or not isinstance(total_decisions, int):
+        return 0
+    return round(WARMUP_FRACTION * total_decisions)
 
 
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
@@ -186,6 +241,31 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def field_docs() -> dict[str, str]:
+    """Each :class:`TrainConfig` field's docstring (the string under it in the source)."""
+    tree = ast.parse(inspect.getsource(TrainConfig))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for node, after in itertools.pairwise(body):
+        if isinstance(node, ast.AnnAssign) and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+            docs[node.target.id] = " ".join(str(after.value.value).split())  # type: ignore[attr-defined]
+    return docs
+
+
+def config_keys_help() -> str:
+    """The config keys with their defaults and docstrings, for ``marl-train --help``."""
+    docs = field_docs()
+    lines = ["config keys (key=value; the experiment's paper schedule sets total_decisions, warmup_decisions,",
+             "train_every and gamma):"]  # fmt: skip
+    for f in dataclasses.fields(TrainConfig):
+        if f.name == "experiment":
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else "{}"
+        lines.append(f"  {f.name}={default}")
+        lines.append(f"      {docs.get(f.name, '')}")
+    return "\n".join(lines)
 
 
 def save_config(config: TrainConfig, path: Path) -> None:

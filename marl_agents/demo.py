@@ -22,7 +22,7 @@ from pathlib import Path
 from marl_agents.config import train_config
 from marl_agents.enjoy import record_episode
 from marl_agents.evaluate import load_policy, plot_curves, run_episodes, summarize
-from marl_agents.train import Trainer
+from marl_agents.trainer import Trainer
 
 DEFAULT_EXPERIMENT = "rescue_1-small_empty-base"
 CUTOFFS = (2_500, 5_000, 10_000)
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(run_dir)  # the demo always starts fresh
     # The paper's schedule, compressed to the budget: warm-up 1/40, epsilon decay over the first 1/10.
     config = train_config(args.experiment, network="fast", total_decisions=args.decisions,
-                          warmup_decisions=max(1, round(0.025 * args.decisions)), checkpoint_every=args.decisions,
+                          checkpoint_every=args.decisions,
                           target_update_every=max(10, args.decisions // 10), seed=args.seed)  # fmt: skip
     start = time.perf_counter()
     trainer = Trainer(config, run_dir)

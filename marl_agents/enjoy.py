@@ -45,7 +45,7 @@ def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400
     """Play one test episode with the run's latest policy and write it to ``out``; returns the episode's stats."""
     import imageio.v2 as imageio
 
-    from marl_agents.train import make_env
+    from marl_agents.trainer import make_env
 
     if out.suffix not in VIDEO_SUFFIXES:
         raise ConfigError(f"output {out} must end in one of {', '.join(VIDEO_SUFFIXES)}")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import signal
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -98,6 +99,8 @@ class EnvRunner:
 
 
 def _worker_main(conn, env_kwargs: dict, seed: int, worker: int) -> None:
+    # Ctrl-C reaches the whole process group; the learner handles it (a final checkpoint needs these workers).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     runner = EnvRunner(env_kwargs, seed, worker)
     try:
         while True:
@@ -120,15 +123,18 @@ class WorkerError(RuntimeError):
 
 
 class EnvPool:
-    """``n`` envs; ``n == 1`` steps in this process, more each in a spawned subprocess."""
+    """``n`` envs, each stepping in a spawned subprocess; ``processes=False`` (one env only) steps in this one."""
 
-    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int):
+    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int, processes: bool | None = None):
         self.n = n
         self._local: EnvRunner | None = None
         self._conns: list = []
         self._procs: list = []
         self._pending: list[bool] = [False] * n
-        if n == 1:
+        processes = n > 1 if processes is None else processes
+        if not processes and n > 1:
+            raise ValueError(f"{n} env workers need processes; only a single env can step in this process")
+        if not processes:
             self._local = EnvRunner(env_kwargs, seed, 0)
             return
         ctx = mp.get_context("spawn")

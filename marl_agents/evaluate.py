@@ -13,17 +13,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked
 from marl_agents.config import ConfigError, TrainConfig, load_config
-from marl_agents.policy import TeamPolicy
+
+if TYPE_CHECKING:  # PyTorch is imported when a policy is loaded, so that --help is instant
+    from marl_agents.policy import TeamPolicy
 
 EVAL_SEED_OFFSET = 1_000_000
 TICK_GRID = 100
@@ -36,10 +38,16 @@ def tick_curve(ticks: np.ndarray, objects: np.ndarray, grid_end: int) -> np.ndar
 
 
 def mean_curve(episodes: list[dict]) -> np.ndarray:
-    """Per-episode curves edge-padded to the longest and averaged (reference §9.2)."""
-    end = max(int(e["ticks"][-1]) for e in episodes)
-    curves = [tick_curve(np.asarray(e["ticks"]), np.asarray(e["objects"]), int(e["ticks"][-1])) for e in episodes]
-    length = end // TICK_GRID + 1
+    """Per-episode curves edge-padded to the longest and averaged, as the paper's evaluation does.
+
+    Each episode's curve runs to the first grid point at or after its last tick, so a finished episode holds its
+    final count from there on (the authors' notebook stops at the last grid point before it, which drops the objects
+    of an episode's last 100 ticks: a run that rescued all 10 objects plotted as 9).
+    """
+    ends = [TICK_GRID * math.ceil(int(e["ticks"][-1]) / TICK_GRID) for e in episodes]
+    curves = [tick_curve(np.asarray(e["ticks"]), np.asarray(e["objects"]), end)
+              for e, end in zip(episodes, ends, strict=True)]  # fmt: skip
+    length = max(ends) // TICK_GRID + 1
     return np.mean([np.pad(c, (0, length - len(c)), mode="edge") for c in curves], axis=0)
 
 
@@ -55,7 +63,7 @@ def objects_at(episodes: list[dict], tick: int) -> np.ndarray:
 def run_episodes(config: TrainConfig, policy: TeamPolicy | None, episodes: int, seed: int = 0,
                  epsilon: float | None = None, progress: bool = True) -> list[dict]:  # fmt: skip
     """Play ``episodes`` test episodes; ``policy=None`` acts uniformly at random. Returns per-step records."""
-    from marl_agents.train import make_env
+    from marl_agents.trainer import make_env
 
     env = make_env(config)
     rng = np.random.default_rng(seed)
@@ -102,7 +110,10 @@ def summarize(episodes: list[dict], cutoffs: tuple[int, ...] = ()) -> dict[str, 
 
 def load_policy(run_dir: Path, policy_file: Path | None = None) -> tuple[TrainConfig, TeamPolicy, Path]:
     """The run's config and its latest (or the given) policy snapshot, on the CPU."""
-    from marl_agents.train import latest_policy, make_env
+    import torch
+
+    from marl_agents.policy import TeamPolicy
+    from marl_agents.trainer import latest_policy, make_env
 
     run_dir = Path(run_dir)
     config = load_config(run_dir / "config.yaml")

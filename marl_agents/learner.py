@@ -4,15 +4,25 @@ Robots of one type share all of it (parameter sharing, decentralised execution);
 never see each other's transitions. The math is TorchRL's: ``DQNLoss(double_dqn=True, delay_value=True,
 loss_function="smooth_l1")`` with a TD(0) estimator and ``HardUpdate``.
 
-BatchNorm, deliberately (reference §8.2): the online network is in train mode for updates, including the double-DQN
-argmax pass on s' (which updates its running statistics, as in the reference); the target network always normalises
-with its running statistics (see :class:`~marl_agents.networks.TargetAwareBatchNorm2d`); acting uses eval mode.
+BatchNorm, deliberately (as the authors' code does): the online network is in train mode for updates, including the
+double-DQN argmax pass on s' (which updates its running statistics); the target network always normalises with its
+running statistics (see :class:`~marl_agents.networks.TargetAwareBatchNorm2d`); acting uses eval mode.
+
+Discount: TorchRL's TD(0) estimator raises gamma to the power of a batch key whenever the batch holds it. The learner
+points that key at :data:`DISCOUNT_EXPONENT_KEY`, which only ``discount="smdp"`` batches carry
+(``duration_ticks / smdp_ticks_per_step``); constant-discount batches have no such key, so the target is
+``r + gamma * Q'`` per macro-transition, the paper's discount.
+
+Acting reads a separate copy of the online network (:meth:`TypeLearner.sync_acting` refreshes it), so an update
+may run in a background thread while the team keeps acting (``overlap_updates``).
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -24,11 +34,45 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from marl_agents.config import TrainConfig
 from marl_agents.networks import FlatQValues, build_network, mark_target_statistics
-from marl_agents.replay import add_transitions, make_replay_buffer, sample_batch
+from marl_agents.replay import DURATION_KEY, add_transitions, make_replay_buffer, sample_batch
 from marl_agents.transitions import MacroTransition
 
 MAP_SIZE = 96
 _BN_BUFFERS = ("running_mean", "running_var", "num_batches_tracked")
+# The key TorchRL's value estimator raises gamma to the power of; present only in SMDP batches (see the module doc).
+DISCOUNT_EXPONENT_KEY = "discount_exponent"
+
+
+def cpu_has_native_bfloat16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX), where autocast pays off."""
+    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
+
+
+@dataclass(frozen=True)
+class Precision:
+    """The autocast dtype of updates on one device (``None``: float32) and whether gradients need a scaler."""
+
+    device_type: str
+    dtype: torch.dtype | None
+
+    @classmethod
+    def for_device(cls, device: torch.device, amp: bool) -> Precision:
+        """float16 with a gradient scaler on CUDA; bfloat16 on a CPU that has it natively; else float32."""
+        if amp and device.type == "cuda":
+            return cls("cuda", torch.float16)
+        if amp and device.type == "cpu" and cpu_has_native_bfloat16():
+            return cls("cpu", torch.bfloat16)
+        return cls(device.type, None)
+
+    @property
+    def scaled(self) -> bool:
+        return self.dtype is torch.float16  # bfloat16 has float32's range: no loss scaling
+
+    def autocast(self) -> contextlib.AbstractContextManager:
+        if self.dtype is None:
+            return contextlib.nullcontext()
+        return torch.autocast(self.device_type, dtype=self.dtype)
 
 
 @contextlib.contextmanager
@@ -63,43 +107,64 @@ class TypeLearner:
         self.in_channels = in_channels
         self.action_channels = action_channels
         self.n_actions = action_channels * MAP_SIZE * MAP_SIZE
-        self.q_network = FlatQValues(build_network(config.network, in_channels, action_channels)).to(device)
+        self.q_network = FlatQValues(self._network(in_channels, action_channels), config.channels_last).to(device)
         spec = Categorical(self.n_actions)
         self.actor = QValueActor(self.q_network, in_keys=["observation"], spec=spec)
         self.loss = DQNLoss(
             self.actor, loss_function="smooth_l1", double_dqn=True, delay_value=True, action_space=spec
         ).to(device)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
-        if config.discount == "smdp":
-            # TorchRL's TD(0) raises gamma to the power of this key: gamma ** (duration / ticks_per_step).
-            self.loss.value_estimator.set_keys(steps_to_next_obs="steps_to_next_obs")
-        mark_target_statistics(self.loss.target_value_network_params)
+        self.loss.value_estimator.set_keys(steps_to_next_obs=DISCOUNT_EXPONENT_KEY)
         # HardUpdate copies when its counter reaches the interval and then restarts from 0, i.e. every interval + 1
-        # calls; the reference copies every target_update_every decisions.
+        # calls; the paper copies every target_update_every decisions. Created before anything reads the target
+        # parameters: TorchRL warns about reads from a loss that has no updater yet.
         self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every - 1)
+        mark_target_statistics(self.loss.target_value_network_params)
         self.optimizer = torch.optim.SGD(
             self.loss.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
         )
         self.buffer = make_replay_buffer(config.buffer_size, config.batch_size)
-        self.use_amp = bool(config.amp and device.type == "cuda")
-        self.scaler = torch.amp.GradScaler("cuda", enabled=self.use_amp)
+        self.precision = Precision.for_device(device, config.amp)
+        self.scaler = torch.amp.GradScaler(device.type, enabled=self.precision.scaled)
         self.intention_network: nn.Module | None = None
         self.intention_optimizer: torch.optim.Optimizer | None = None
+        self.intention_scaler = torch.amp.GradScaler(device.type, enabled=self.precision.scaled)
         if predicted_intention:
-            self.intention_network = build_network(config.network, in_channels - 1, 1).to(device)
+            self.intention_network = FlatQValues(self._network(in_channels - 1, 1), config.channels_last).to(device)
             self.intention_optimizer = torch.optim.SGD(
                 self.intention_network.parameters(),
                 lr=config.lr,
                 momentum=config.momentum,
                 weight_decay=config.weight_decay,
             )
+        # What acting reads: copies, refreshed by sync_acting, so an update can run while the team acts.
+        self.acting_q_network = copy.deepcopy(self.q_network).eval().requires_grad_(False)
+        self.acting_intention_network = (
+            None
+            if self.intention_network is None
+            else copy.deepcopy(self.intention_network).eval().requires_grad_(False)
+        )
+
+    def _network(self, in_channels: int, out_channels: int) -> nn.Module:
+        network = build_network(self.config.network, in_channels, out_channels)
+        return network.to(memory_format=torch.channels_last) if self.config.channels_last else network
+
+    def sync_acting(self) -> None:
+        """Copy the online networks into the acting ones (call only while no update is running)."""
+        with torch.no_grad():
+            for source, copy_ in ((self.q_network, self.acting_q_network),
+                                  (self.intention_network, self.acting_intention_network)):  # fmt: skip
+                if source is None or copy_ is None:
+                    continue
+                for s, c in zip(source.state_dict().values(), copy_.state_dict().values(), strict=True):
+                    c.copy_(s)
 
     # -- acting ------------------------------------------------------------------------------------------------
     def q_values(self, states: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """Q-maps ``(B, action_channels, 96, 96)`` for stored-layout states ``(B, C, 96, 96)``, in eval mode."""
+        """Q-maps ``(B, action_channels, 96, 96)`` of the acting network for stored-layout states ``(B, C, 96, 96)``."""
         x = torch.as_tensor(states, device=self.device, dtype=torch.float32)
-        with eval_mode(self.q_network):
-            return self.q_network(x).reshape(-1, self.action_channels, MAP_SIZE, MAP_SIZE)
+        with eval_mode(self.acting_q_network):
+            return self.acting_q_network(x).reshape(-1, self.action_channels, MAP_SIZE, MAP_SIZE)
 
     def greedy_action(self, state: np.ndarray) -> int:
         return int(self.q_values(state[None]).flatten(1).argmax(1).item())
@@ -108,9 +173,11 @@ class TypeLearner:
         """The predicted intention map (96 x 96, in [0, 1]) for an observation without the intention channel."""
         if self.intention_network is None:
             raise RuntimeError(f"the {self.robot_type} learner has no intention network")
+        assert self.acting_intention_network is not None
         x = torch.as_tensor(observation[None], device=self.device, dtype=torch.float32)
-        with eval_mode(self.intention_network):
-            return torch.sigmoid(self.intention_network(x))[0, 0].cpu().numpy()
+        with eval_mode(self.acting_intention_network):
+            logits = self.acting_intention_network(x).reshape(MAP_SIZE, MAP_SIZE)
+        return torch.sigmoid(logits).cpu().numpy()
 
     # -- learning ----------------------------------------------------------------------------------------------
     def store(self, transitions: list[MacroTransition]) -> None:
@@ -120,9 +187,17 @@ class TypeLearner:
     def can_update(self) -> bool:
         return len(self.buffer) >= self.config.batch_size
 
-    def update(self) -> dict[str, float]:
-        """One double-DQN step (and one intention-network step) on a sampled batch; returns the losses."""
+    def sample(self) -> TensorDictBase:
+        """A batch from the buffer, in the layout the loss reads (the discount exponent added for SMDP)."""
         batch = sample_batch(self.buffer, self.device)
+        if self.config.discount == "smdp":
+            batch[DISCOUNT_EXPONENT_KEY] = batch[DURATION_KEY] / self.config.smdp_ticks_per_step
+        return batch
+
+    def update(self, batch: TensorDictBase | None = None) -> dict[str, float]:
+        """One double-DQN step (and one intention-network step) on ``batch`` (default: a fresh sample)."""
+        if batch is None:
+            batch = self.sample()
         stats = self._dqn_step(batch)
         if self.intention_network is not None:
             stats["intention_loss"] = self._intention_step(batch)
@@ -130,7 +205,7 @@ class TypeLearner:
 
     def _dqn_step(self, batch: TensorDictBase) -> dict[str, float]:
         self.q_network.train()
-        with torch.autocast(self.device.type, enabled=self.use_amp):
+        with self.precision.autocast():
             loss = self.loss(batch)["loss"]
         self.optimizer.zero_grad(set_to_none=True)
         self.scaler.scale(loss).backward()
@@ -149,17 +224,22 @@ class TypeLearner:
         assert self.intention_network is not None and self.intention_optimizer is not None
         states = batch["observation"].float()
         self.intention_network.train()
-        with torch.autocast(self.device.type, enabled=self.use_amp):
+        with self.precision.autocast():
             logits = self.intention_network(states[:, :-1])
-            loss = nn.functional.binary_cross_entropy_with_logits(logits.float(), states[:, -1:])
+        loss = nn.functional.binary_cross_entropy_with_logits(logits, states[:, -1].flatten(1))
         self.intention_optimizer.zero_grad(set_to_none=True)
-        loss.backward()  # no gradient clipping for the intention network (reference §5.9)
-        self.intention_optimizer.step()
+        self.intention_scaler.scale(loss).backward()  # no gradient clipping for the intention network, as the paper's
+        self.intention_scaler.step(self.intention_optimizer)
+        self.intention_scaler.update()
         return float(loss.detach())
 
+    def target_copy_due(self) -> bool:
+        """Whether the next :meth:`step_target` copies the online network (no update may be running then)."""
+        return self.target_updater.counter == self.target_updater.value_network_update_interval
+
     def step_target(self) -> None:
-        """Count one env step toward the target update (counted from 0 including warm-up, as the reference)."""
-        copies_now = self.target_updater.counter == self.target_updater.value_network_update_interval
+        """Count one env step toward the target update (counted from 0 including warm-up, as the paper's code)."""
+        copies_now = self.target_copy_due()
         self.target_updater.step()
         if copies_now:
             # HardUpdate copies parameters only; the reference's target is a full copy, BatchNorm statistics
@@ -176,10 +256,14 @@ class TypeLearner:
             "optimizer": self.optimizer.state_dict(),
             "scaler": self.scaler.state_dict(),
             "target_counter": self.target_updater.counter,
+            "acting_q_network": self.acting_q_network.state_dict(),
         }
         if self.intention_network is not None and self.intention_optimizer is not None:
             state["intention_network"] = self.intention_network.state_dict()
             state["intention_optimizer"] = self.intention_optimizer.state_dict()
+            state["intention_scaler"] = self.intention_scaler.state_dict()
+            assert self.acting_intention_network is not None
+            state["acting_intention_network"] = self.acting_intention_network.state_dict()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -188,21 +272,27 @@ class TypeLearner:
         self.optimizer.load_state_dict(state["optimizer"])
         self.scaler.load_state_dict(state["scaler"])
         self.target_updater.counter = int(state["target_counter"])
+        self.acting_q_network.load_state_dict(state["acting_q_network"])
         if self.intention_network is not None and self.intention_optimizer is not None:
             self.intention_network.load_state_dict(state["intention_network"])
             self.intention_optimizer.load_state_dict(state["intention_optimizer"])
+            self.intention_scaler.load_state_dict(state["intention_scaler"])
+            assert self.acting_intention_network is not None
+            self.acting_intention_network.load_state_dict(state["acting_intention_network"])
 
     def policy_state_dict(self) -> dict:
-        """Only what acting needs (online network, intention network): a policy snapshot."""
+        """The online networks (what the policy has learnt so far): a policy snapshot."""
         state = {"q_network": self.q_network.network.state_dict()}
         if self.intention_network is not None:
-            state["intention_network"] = self.intention_network.state_dict()
+            state["intention_network"] = self.intention_network.network.state_dict()
         return state
 
     def load_policy_state_dict(self, state: dict) -> None:
+        """Load a snapshot into the online and the acting networks."""
         self.q_network.network.load_state_dict(state["q_network"])
         if self.intention_network is not None:
-            self.intention_network.load_state_dict(state["intention_network"])
+            self.intention_network.network.load_state_dict(state["intention_network"])
+        self.sync_acting()
 
 
 def batch_from_arrays(states: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_states: np.ndarray,

@@ -6,8 +6,9 @@ action map, so a flat argmax is an action index in the env's (channel, row, col)
 * ``paper``: the ResNet-18 FCN of the paper (reference §8.1): stride-2 stem and max-pool, four stride-1 stages,
   24 x 24 x 512 features, 1x1 convolutions with two bilinear x2 upsamplings. About 10 s per batch-32 update on two
   CPU cores; meant for GPUs.
-* ``fast``: standard ResNet strides down to 12 x 12, then bilinear upsampling with skip connections back to full
-  resolution (a small U-Net), for CPUs.
+* ``fast``: a small ResNet U-Net for CPUs between 48 x 48 and 12 x 12; the input enters and the Q-map leaves
+  through an exact 2 x 2 space-to-depth rearrangement, so nothing runs at 96 x 96.
+* ``fast_fullres``: the first CPU network, whose last stage runs at 96 x 96; the learner benchmark's baseline.
 
 BatchNorm layers are :class:`TargetAwareBatchNorm2d`: they behave as usual, except that when they run with a
 target network's parameters (inside TorchRL's functional ``DQNLoss``) they normalise with the running statistics, so
@@ -129,12 +130,50 @@ class PaperFCN(nn.Module):
 
 
 class FastFCN(nn.Module):
-    """A small ResNet U-Net: strided down to 12 x 12, bilinear upsampling with skips back to 96 x 96.
+    """The CPU network: a small ResNet U-Net between 48 x 48 and 12 x 12, pixel-exact through space-to-depth.
+
+    The 96 x 96 input is rearranged losslessly into 48 x 48 x 4C (``pixel_unshuffle``: each 2 x 2 block's pixels as
+    channels) and mixed by a 1x1 convolution; stride-2 basic blocks go down to 24 x 24 x 2w and 12 x 12 x 4w. The
+    decoder adds a 1x1 lateral of each encoder feature to the bilinearly upsampled coarser one (feature-pyramid
+    style, no concatenation at the finer scales), sees the rearranged input again at 48 x 48, and predicts each
+    2 x 2 block's four Q-values per action channel, put back in place by ``pixel_shuffle``. So every output pixel
+    is computed from its own input pixel's values, as in a full-resolution head, with no work at 96 x 96: on a CPU
+    a batch-32 update costs about a quarter of :class:`FullResolutionFCN`'s (``nox -s bench_learner``).
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 16):
+        super().__init__()
+        w, s2d = width, 4 * in_channels
+        self.stem = _conv_bn_relu(s2d, w, 1)  # 48: a 2x2 stride-2 convolution, as a 1x1 on the rearranged input
+        self.down1 = BasicBlock(w, 2 * w, 2)  # 24
+        self.down2 = BasicBlock(2 * w, 4 * w, 2)  # 12
+        self.project2 = nn.Conv2d(4 * w, 2 * w, 1, bias=False)
+        self.lateral1 = nn.Conv2d(2 * w, 2 * w, 1, bias=False)
+        self.norm1 = TargetAwareBatchNorm2d(2 * w)
+        self.project1 = nn.Conv2d(2 * w, w, 1, bias=False)
+        self.lateral0 = nn.Conv2d(w + s2d, w, 1, bias=False)  # the 48 x 48 feature and the input's pixels
+        self.norm0 = TargetAwareBatchNorm2d(w)
+        self.out = nn.Conv2d(w, 4 * out_channels, 1)  # 2 x 2 Q-values per action channel and 48 x 48 cell
+        _init_weights(self)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        pixels = F.pixel_unshuffle(x, 2)
+        f0 = self.stem(pixels)
+        f1 = self.down1(f0)
+        f2 = self.down2(f1)
+        y1 = F.relu(self.norm1(self.lateral1(f1) + _up(self.project2(f2), f1.shape[-2:])))
+        y0 = F.relu(self.norm0(self.lateral0(torch.cat([f0, pixels], 1)) + _up(self.project1(y1), f0.shape[-2:])))
+        return F.pixel_shuffle(self.out(y0), 2)
+
+
+class FullResolutionFCN(nn.Module):
+    """The first ``fast`` network (``fast_fullres``): a small ResNet U-Net whose last stage works at 96 x 96.
 
     Encoder: a 3x3 stride-2 stem (48 x 48 x w), then stride-2 basic blocks (24 x 24 x 2w, 12 x 12 x 4w). Decoder:
     bilinear x2 upsampling concatenated with the encoder feature (and, at full resolution, with the input itself)
-    and mixed by 1x1 convolutions, as the paper's head does. Width 16 trains about 40x faster per batch-32 update
-    than ``paper`` on two CPU cores (``nox -s bench_learner``).
+    and mixed by 1x1 convolutions, as the paper's head does. Kept as the learner benchmark's baseline: its
+    full-resolution stage (bilinear upsampling to 96 x 96, a concatenation and two 1x1 convolutions there) costs
+    most of its update on a CPU, although it holds a tenth of the arithmetic.
     """
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 16):
@@ -159,7 +198,11 @@ class FastFCN(nn.Module):
         return self.out(y)
 
 
-NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {"paper": PaperFCN, "fast": FastFCN}
+NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {
+    "paper": PaperFCN,
+    "fast": FastFCN,
+    "fast_fullres": FullResolutionFCN,
+}
 
 
 def build_network(name: str, in_channels: int, out_channels: int) -> nn.Module:
@@ -172,12 +215,20 @@ def build_network(name: str, in_channels: int, out_channels: int) -> nn.Module:
 
 
 class FlatQValues(nn.Module):
-    """Wraps a fully convolutional network so it outputs flat ``C * H * W`` action values (TorchRL's QValueActor)."""
+    """Wraps a fully convolutional network so it outputs flat ``C * H * W`` action values (TorchRL's QValueActor).
 
-    def __init__(self, network: nn.Module):
+    With ``channels_last`` the input is laid out channels-last (the network's weights should be too): oneDNN's CPU
+    convolutions, and the batch norms and upsamplings between them, run about twice as fast that way. The Q-values
+    leave in float32 whatever precision the network ran in, so targets, losses and argmaxes are float32 math.
+    """
+
+    def __init__(self, network: nn.Module, channels_last: bool = False):
         super().__init__()
         self.network = network
+        self.channels_last = channels_last
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        q = self.network(observation.float())
-        return q.flatten(-3)
+        x = observation.float()
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.network(x).float().flatten(-3)

@@ -24,6 +24,13 @@ from torchrl.data import CompressedListStorage, TensorDictReplayBuffer
 from marl_agents.transitions import MacroTransition
 
 STATE_DTYPE = torch.float16
+# A transition's duration in ticks. Deliberately not TorchRL's "steps_to_next_obs": its value estimators raise gamma
+# to the power of that key whenever a batch holds it, so a duration stored under it silently replaced the discount.
+DURATION_KEY = "duration_ticks"
+# Every key a stored transition holds (flattened). sample_batch refuses any other, so a key that a TorchRL part reads
+# by default cannot slip into a batch unnoticed (tests/test_learner_keys.py lists what each part reads).
+TRANSITION_KEYS = frozenset({"observation", "action", DURATION_KEY, "next.observation", "next.reward",
+                             "next.terminated", "next.truncated", "next.done"})  # fmt: skip
 _EXPORT_CHUNK = 256
 _SEPARATOR = "."
 _ZSTD_LEVEL = 3
@@ -63,7 +70,7 @@ def transitions_to_tensordict(transitions: Sequence[MacroTransition]) -> TensorD
         {
             "observation": states([t.state for t in transitions]),
             "action": torch.tensor([t.action for t in transitions], dtype=torch.int64),
-            "steps_to_next_obs": torch.tensor([[t.duration] for t in transitions], dtype=torch.float32),
+            DURATION_KEY: torch.tensor([[t.duration] for t in transitions], dtype=torch.float32),
             "next": {
                 "observation": states([t.next_state for t in transitions]),
                 "reward": torch.tensor([[t.reward] for t in transitions], dtype=torch.float32),
@@ -78,7 +85,11 @@ def transitions_to_tensordict(transitions: Sequence[MacroTransition]) -> TensorD
 
 def sample_batch(buffer: TensorDictReplayBuffer, device: torch.device) -> TensorDictBase:
     """One batch as a contiguous tensordict on ``device``, in the nested layout of ``DQNLoss``."""
-    return buffer.sample().contiguous().unflatten_keys(_SEPARATOR).to(device)
+    batch = buffer.sample()
+    stray = set(batch.keys()) - TRANSITION_KEYS - {"index"}  # "index": the slots, written by the buffer itself
+    if stray:
+        raise KeyError(f"the replay batch holds keys the learner does not define: {sorted(stray)}")
+    return batch.contiguous().unflatten_keys(_SEPARATOR).to(device)
 
 
 def export_buffer(buffer: TensorDictReplayBuffer) -> dict:

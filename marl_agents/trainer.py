@@ -1,22 +1,31 @@
-"""``marl-train <experiment> [key=value ...]``: independent double-DQN on a paper experiment.
+"""The training loop: ``Trainer(config, run_dir).train()``, or ``Trainer.resume(run_dir).train()``.
 
-    marl-train rescue_1-small_empty-base network=fast
-    marl-train lifting_4-small_divider-ours network=fast num_workers=2 --run-dir runs/my_run
-    marl-train --resume runs/my_run
+One loop iteration is one decision in one env worker, in the paper's order: choose epsilon, act for the ready agent,
+send the action to its env worker, store the macro-transitions its previous step closed in the agent's type buffer,
+every ``train_every`` steps update every type's Q-network, count the step toward the target updates, and checkpoint
+every ``checkpoint_every`` steps.
 
-One loop iteration is one decision in one env worker (reference §8.5): choose epsilon, act for the ready agent, step
-the env, stitch the macro-transitions and store them in the agent's type buffer, every ``train_every`` steps update
-every type's Q-network, count the step toward the target updates, and checkpoint every ``checkpoint_every`` steps.
+With ``overlap_updates`` (the default) an update runs in a background thread while the team goes on acting for the
+next ``train_every`` decisions; acting reads a copy of each network that is refreshed just before the next update
+starts, so actions come from weights one update older than the sequential loop's (the authors' multi-process
+trainer acts on a policy up to one round stale too). Batches are sampled in the loop's own thread at the update's
+step, and the background update is joined before anything reads the weights (the next update, a target copy, a
+checkpoint), so a run is reproducible exactly, resumes included. ``overlap_updates=false`` is the plain sequential
+loop.
 """
 
 from __future__ import annotations
 
-import argparse
+import os
 import random
-import sys
+import signal
+import threading
 import time
 import warnings
 from collections import defaultdict
+from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +34,7 @@ import torch
 from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
-from marl_agents.config import ConfigError, TrainConfig, load_config, parse_overrides, save_config, train_config
+from marl_agents.config import ConfigError, TrainConfig, load_config, save_config
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
 from marl_agents.logs import RunLogger
@@ -37,12 +46,42 @@ from marl_agents.transitions import MacroTransitionStitcher
 TRIM_EVERY = 200  # steps between returning freed heap memory to the OS (marl_agents/memory.py)
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped on Ctrl-C (SIGINT) after saving a checkpoint; ``checkpoint`` is its path."""
+
+    def __init__(self, step: int, checkpoint: Path):
+        super().__init__(f"interrupted at decision {step}; checkpoint saved to {checkpoint}")
+        self.step = step
+        self.checkpoint = checkpoint
+
+
 def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
         raise ConfigError("device=cuda was asked for but no CUDA device is available; valid here: auto, cpu")
     return torch.device(name)
+
+
+def uses_worker_processes(config: TrainConfig) -> bool:
+    """Env workers run in subprocesses when there are several, or when updates overlap acting (the loop's thread
+    then waits on a pipe while the env steps, leaving the interpreter to the update thread)."""
+    return config.num_workers > 1 or config.overlap_updates
+
+
+def learner_threads(config: TrainConfig, cores: int | None = None) -> int:
+    """PyTorch threads for the learner process: ``torch_threads``, or the cores left after the env worker
+    processes and, when updates overlap, the acting thread (at least one).
+
+    Oversubscribed cores make PyTorch's threads wait on each other: a batch-8 update measured 2.3 s with two
+    threads on two shared cores against 0.31 s with one.
+    """
+    if config.torch_threads:
+        return config.torch_threads
+    if cores is None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    busy = (config.num_workers if uses_worker_processes(config) else 0) + (1 if config.overlap_updates else 0)
+    return max(1, cores - busy)
 
 
 def env_kwargs(config: TrainConfig) -> dict[str, Any]:
@@ -67,18 +106,41 @@ def latest_policy(run_dir: Path) -> Path:
     return policies[-1]
 
 
+@contextmanager
+def _stop_on_sigint() -> Iterator[threading.Event]:
+    """An event set by the first Ctrl-C (the loop then stops between steps); a second one interrupts at once."""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop  # signal handlers belong to the main thread; elsewhere Ctrl-C behaves as usual
+        return
+
+    def handler(signum, frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class Trainer:
     """The training loop; ``Trainer(config, run_dir).train()`` or ``Trainer.resume(run_dir).train()``."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tensorboard: bool = True):
+    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tensorboard: bool = True,
+                 _resume_step: int | None = None):  # fmt: skip
         self.config = config
         self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
         self.progress = progress
-        self.device = resolve_device(config.device)
+        self.device = resolve_device(config.device)  # before the run folder: a refused device leaves nothing
+        self.run_dir.mkdir(parents=True, exist_ok=True)
         if config.network == "paper" and self.device.type == "cpu":
-            warnings.warn("the paper network costs about 10 s per update on a CPU; network=fast is made for CPUs",
+            warnings.warn("the paper network costs seconds per update on a CPU; network=fast is made for CPUs",
                           stacklevel=2)  # fmt: skip
+        self.threads = learner_threads(config)
+        torch.set_num_threads(self.threads)
         random.seed(config.seed)
         np.random.seed(config.seed)
         torch.manual_seed(config.seed)
@@ -87,7 +149,8 @@ class Trainer:
         self.channel_names = probe.channel_names()
         self.policy = TeamPolicy(probe, config, self.device)
         probe.close()
-        self.pool = EnvPool(env_kwargs(config), config.num_workers, config.seed)
+        self.pool = EnvPool(env_kwargs(config), config.num_workers, config.seed,
+                            processes=uses_worker_processes(config))  # fmt: skip
         self.stitchers = [MacroTransitionStitcher(config.bootstrap_truncation) for _ in range(config.num_workers)]
         self.held: list[StepResult | None] = list(self.pool.reset_all())
         self.in_flight = [False] * config.num_workers
@@ -95,8 +158,14 @@ class Trainer:
         self.step = 0
         self.episodes = 0
         self.update_stats: dict[str, list[float]] = defaultdict(list)
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix="learner") if config.overlap_updates else None
+        self._pending: Future | None = None
+        self._rate_mark = (0, time.perf_counter())  # (step, time) of the last logged episode, for decisions_per_s
+        # Wall seconds per section of the loop since the trainer was built (env, act, store, sample, update,
+        # update_wait, checkpoint): where a training decision's time goes (nox -s bench_learner prints it).
+        self.timings: dict[str, float] = defaultdict(float)
         save_config(config, self.run_dir / "config.yaml")
-        self.logger = RunLogger(self.run_dir, tensorboard=tensorboard)
+        self.logger = RunLogger(self.run_dir, tensorboard=tensorboard, resume_step=_resume_step)
 
     # -- resume --------------------------------------------------------------------------------------------------
     @classmethod
@@ -109,57 +178,113 @@ class Trainer:
         if saved != config:
             diff = sorted(k for k, v in config.to_dict().items() if saved.to_dict()[k] != v)
             raise CheckpointError(f"{run_dir}/config.yaml differs from its checkpoint in {', '.join(diff)}")
-        trainer = cls(config, run_dir, **kwargs)
+        trainer = cls(config, run_dir, _resume_step=int(payload["step"]), **kwargs)
         trainer._load(payload)
         return trainer
 
     # -- the loop ------------------------------------------------------------------------------------------------
     def train(self) -> Path:
-        """Run to the end of the budget; returns the final policy snapshot's path."""
+        """Run to the end of the budget; returns the final policy snapshot's path.
+
+        Ctrl-C stops the loop after the current step, saves a checkpoint and raises :class:`TrainingInterrupted`.
+        """
         cfg = self.config
         start_time, start_step = time.perf_counter(), self.step
+        self._rate_mark = (self.step, start_time)
         bar = tqdm(total=cfg.total_steps, initial=self.step, disable=not self.progress, unit="dec",
                    desc=cfg.experiment, dynamic_ncols=True, mininterval=1.0)  # fmt: skip
         try:
-            while self.step < cfg.total_steps:
-                self._one_step()
-                bar.update(1)
-                if self.step % 50 == 0 or self.step == cfg.total_steps:
-                    rate = (self.step - start_step) / max(1e-9, time.perf_counter() - start_time)
-                    recent = self.logger.recent_objects
-                    bar.set_postfix(dec_s=f"{rate:.1f}", eps=f"{epsilon(self.step, cfg):.2f}",
-                                    objects=f"{np.mean(recent):.1f}" if recent else "-")  # fmt: skip
-                if self.step % cfg.checkpoint_every == 0 or self.step == cfg.total_steps:
-                    self.save_checkpoint()
+            with _stop_on_sigint() as stop:
+                while self.step < cfg.total_steps:
+                    if stop.is_set():
+                        self.save_checkpoint()
+                        raise TrainingInterrupted(self.step, self.run_dir / "checkpoint.pt")
+                    self._one_step()
+                    bar.update(1)
+                    if self.step % 50 == 0 or self.step == cfg.total_steps:
+                        rate = (self.step - start_step) / max(1e-9, time.perf_counter() - start_time)
+                        recent = self.logger.recent_objects
+                        bar.set_postfix(dec_s=f"{rate:.1f}", eps=f"{epsilon(self.step, cfg):.2f}",
+                                        objects=f"{np.mean(recent):.1f}" if recent else "-")  # fmt: skip
+                    if self.step % cfg.checkpoint_every == 0 or self.step == cfg.total_steps:
+                        with self._timed("checkpoint"):
+                            self.save_checkpoint()
         finally:
             bar.close()
         return policy_path(self.run_dir, self.step)
 
+    @contextmanager
+    def _timed(self, section: str) -> Iterator[None]:
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[section] += time.perf_counter() - start
+
     def _one_step(self) -> None:
         cfg, t = self.config, self.step
         k = t % cfg.num_workers
-        result = self._absorb(k, self._take(k))
+        with self._timed("env"):
+            taken = self._take(k)
+        with self._timed("store"):
+            result = self._absorb(k, taken)
         agent = result.ready_agent
         if agent is None:
             raise RuntimeError(f"env worker {k} returned a step with no ready agent and no episode end")
         eps = epsilon(t, cfg)
-        action = self.policy.act(agent, result.observations[agent], result.infos[agent], eps, self.rng,
-                                 acts_on_ground_truth_intention(t, cfg))  # fmt: skip
-        state = self.policy.stored_state(result.observations[agent], result.infos[agent])
+        with self._timed("act"):
+            action = self.policy.act(agent, result.observations[agent], result.infos[agent], eps, self.rng,
+                                     acts_on_ground_truth_intention(t, cfg))  # fmt: skip
+            state = self.policy.stored_state(result.observations[agent], result.infos[agent])
         self.stitchers[k].opened(agent, state, action)
-        self.pool.send(k, {agent: action})
+        with self._timed("env"):  # a single env in this process steps here
+            self.pool.send(k, {agent: action})
         self.in_flight[k] = True
         if t >= cfg.warmup_decisions and (t + 1) % cfg.train_every == 0:
-            for kind, learner in self.policy.learners.items():
-                if learner.can_update():
-                    for key, value in learner.update().items():
-                        self.update_stats[f"{kind}/{key}"].append(value)
+            self._start_updates()
         for learner in self.policy.learners.values():
+            if learner.target_copy_due():
+                self._finish_updates()  # the copy reads the online weights: the update must be done
             learner.step_target()
         self.step = t + 1
         if self.step % TRIM_EVERY == 0:
             trim_heap()
 
+    # -- updates -------------------------------------------------------------------------------------------------
+    def _start_updates(self) -> None:
+        """One update of every type that can: sampled here, run here or in the background thread."""
+        self._finish_updates()
+        for learner in self.policy.learners.values():
+            learner.sync_acting()  # acting now reads the weights after every update started so far
+        with self._timed("sample"):
+            batches = {kind: learner.sample() for kind, learner in self.policy.learners.items()
+                       if learner.can_update()}  # fmt: skip
+        if not batches:
+            return
+        if self._executor is None:
+            with self._timed("update"):
+                self._record(self._run_updates(batches))
+            for learner in self.policy.learners.values():
+                learner.sync_acting()
+        else:
+            self._pending = self._executor.submit(self._run_updates, batches)
+
+    def _run_updates(self, batches: dict) -> dict[str, dict[str, float]]:
+        return {kind: self.policy.learners[kind].update(batch) for kind, batch in batches.items()}
+
+    def _finish_updates(self) -> None:
+        """Wait for the background update, if one is running, and record its losses."""
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            with self._timed("update_wait"):
+                self._record(pending.result())
+
+    def _record(self, results: dict[str, dict[str, float]]) -> None:
+        for kind, stats in results.items():
+            for key, value in stats.items():
+                self.update_stats[f"{kind}/{key}"].append(value)
+
+    # -- env results ---------------------------------------------------------------------------------------------
     def _take(self, k: int) -> StepResult:
         if self.held[k] is not None:
             result, self.held[k] = self.held[k], None
@@ -196,6 +321,9 @@ class Trainer:
         self.update_stats.clear()
         self.episodes += 1
         mean_of = lambda suffix: float(np.mean([v for key, v in losses.items() if key.endswith(suffix)]))  # noqa: E731
+        now = time.perf_counter()
+        mark_step, mark_time = self._rate_mark
+        self._rate_mark = (self.step, now)
         row = {
             "step": self.step,
             "worker": k,
@@ -209,6 +337,8 @@ class Trainer:
             "epsilon": round(epsilon(self.step, self.config), 4),
             "loss": round(mean_of("/loss"), 6) if losses else "",
             "td_error": round(mean_of("/td_error"), 6) if losses else "",
+            # Training decisions per second of wall time since the previous episode ended (or the run resumed).
+            "decisions_per_s": round((self.step - mark_step) / (now - mark_time), 2) if now > mark_time else "",
         }
         self.logger.episode(row)
         self.logger.scalars(self.step, {f"train/{key}": v for key, v in losses.items()})
@@ -216,6 +346,7 @@ class Trainer:
     # -- checkpoints ---------------------------------------------------------------------------------------------
     def save_checkpoint(self) -> Path:
         """Write ``checkpoint.pt`` (everything to resume) and ``policies/policy_<step>.pt`` (networks only)."""
+        self._finish_updates()
         for k in range(self.config.num_workers):  # collect steps in flight; they are absorbed at their turn
             if self.in_flight[k]:
                 self.held[k] = self.pool.receive(k)
@@ -231,6 +362,7 @@ class Trainer:
             "buffers": {kind: export_buffer(learner.buffer) for kind, learner in self.policy.learners.items()},
             "stitchers": [_tensors(s.state_dict()) for s in self.stitchers],
             "returns": list(self.returns),
+            "update_stats": {key: list(values) for key, values in self.update_stats.items()},
             "envs": self.pool.snapshots(),
             "rng": {
                 "numpy_generator": self.rng.bit_generator.state,
@@ -253,6 +385,8 @@ class Trainer:
         for stitcher, state in zip(self.stitchers, payload["stitchers"], strict=True):
             stitcher.load_state_dict({a: {**v, "state": v["state"].numpy()} for a, v in state.items()})
         self.returns = [float(r) for r in payload["returns"]]
+        saved_stats = payload.get("update_stats", {})  # losses of updates since the last logged episode
+        self.update_stats = defaultdict(list, {k: [float(v) for v in vs] for k, vs in saved_stats.items()})
         self.held = list(self.pool.restore(payload["envs"]))
         self.in_flight = [False] * self.config.num_workers
         rng = payload["rng"]
@@ -264,6 +398,9 @@ class Trainer:
             torch.cuda.set_rng_state_all(rng["cuda"])
 
     def close(self) -> None:
+        self._finish_updates()
+        if self._executor is not None:
+            self._executor.shutdown()
         self.pool.close()
         self.logger.close()
 
@@ -305,44 +442,3 @@ def train_or_resume(config: TrainConfig, run_dir: Path, progress: bool = True) -
         return trainer.train(), action
     finally:
         trainer.close()
-
-
-def default_run_dir(experiment: str) -> Path:
-    return Path("runs") / f"{experiment}-{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="marl-train", description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    parser.add_argument("experiment", nargs="?", help="a paper experiment name, e.g. rescue_1-small_empty-base")
-    parser.add_argument("overrides", nargs="*", help="config overrides key=value (env keywords as env.<name>=...)")
-    parser.add_argument("--run-dir", type=Path, help="where to write the run (default: runs/<experiment>-<time>)")
-    parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        if args.resume is not None:
-            trainer = Trainer.resume(args.resume, progress=not args.no_progress)
-        else:
-            if args.experiment is None:
-                raise ConfigError("give an experiment name (see sim_env.experiments()) or --resume RUN_DIR")
-            config = train_config(args.experiment, **parse_overrides(args.overrides))
-            trainer = Trainer(config, args.run_dir or default_run_dir(config.experiment),
-                              progress=not args.no_progress)  # fmt: skip
-    except (ConfigError, CheckpointError) as exc:
-        print(f"marl-train: {exc}", file=sys.stderr)
-        return 2
-    try:
-        final = trainer.train()
-    finally:
-        trainer.close()
-    print(f"trained {trainer.config.experiment} for {trainer.step} decisions; policy: {final}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -28,7 +28,7 @@ def test_training_demo_writes_curves_gif_and_table(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "marl_agents.demo", "--experiment", "rescue_1-small_empty-base", "--decisions", "12",
          "--episodes", "1", "--output", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=600, env={**os.environ, "RL_WARNINGS": "0"},
+        cwd=ROOT, capture_output=True, text=True, timeout=600, env={**os.environ},
     )  # fmt: skip
     assert result.returncode == 0, result.stdout + result.stderr
     assert (out / "curves.png").stat().st_size > 1000
@@ -37,4 +37,4 @@ def test_training_demo_writes_curves_gif_and_table(tmp_path):
     assert "| trained |" in table and "| random |" in table
     summaries = json.loads((out / "results.json").read_text())["summaries"]
     assert set(summaries) == {"trained", "random"} and summaries["trained"]["episodes"] == 1
-    assert (out / "run" / "policies" / "policy_00000013.pt").is_file()
+    assert (out / "run" / "policies" / "policy_00000012.pt").is_file()

@@ -41,7 +41,7 @@ def _nox_sessions() -> set[str]:
 
 
 def _help(target: list[str]) -> str:
-    env = dict(os.environ, RL_WARNINGS="0")
+    env = dict(os.environ)
     result = subprocess.run([sys.executable, *target, "--help"], cwd=ROOT, capture_output=True, text=True,
                             timeout=120, env=env, check=False)  # fmt: skip
     assert result.returncode == 0, result.stderr

@@ -126,22 +126,3 @@ def test_two_plus_two_team_keeps_types_apart():
     lifting.update()
     assert all(torch.equal(v, pushing_before[k]) for k, v in pushing.q_network.network.state_dict().items())
     env.close()
-
-
-def test_smdp_discount_raises_gamma_to_the_duration():
-    learner = _learner(discount="smdp", smdp_ticks_per_step=30.0)
-    rng = np.random.default_rng(6)
-    batch = _batch(rng, terminated=(False,) * 4)
-    batch["steps_to_next_obs"] = torch.tensor([[30.0], [60.0], [90.0], [0.0]]) / 30.0
-    target = copy.deepcopy(learner.q_network.network).eval()
-    online = copy.deepcopy(learner.q_network.network).train()
-    with torch.no_grad():
-        s2 = batch["next", "observation"]
-        a_star = online(s2).flatten(1).argmax(1)
-        q_next = target(s2).flatten(1).gather(1, a_star[:, None])[:, 0]
-        q_sa = online(batch["observation"]).flatten(1).gather(1, batch["action"][:, None])[:, 0]
-    r = batch["next", "reward"][:, 0]
-    gammas = torch.tensor([0.2, 0.04, 0.008, 1.0])
-    expected = torch.nn.functional.smooth_l1_loss(q_sa, r + gammas * q_next)
-    learner.q_network.train()
-    assert float(learner.loss(batch)["loss"].detach()) == pytest.approx(float(expected), rel=1e-5, abs=1e-6)

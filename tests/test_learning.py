@@ -14,7 +14,7 @@ import pytest
 
 from marl_agents.config import train_config
 from marl_agents.evaluate import load_policy, objects_at, run_episodes
-from marl_agents.train import Trainer
+from marl_agents.trainer import Trainer
 
 
 @pytest.mark.slow

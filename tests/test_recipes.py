@@ -39,7 +39,7 @@ def test_recipe_trains_evaluates_and_skips_finished_runs(tmp_path):
     cmd = [sys.executable, str(recipe / "dqn.py"), "--config", str(recipe / "config" / "single_robot.yaml"),
            "--experiments", "rescue_1-small_empty-base", "--runs-root", str(tmp_path), "network=fast", "num_workers=1",
            "total_decisions=6", "warmup_decisions=2", "batch_size=2", "buffer_size=8", "env.max_cycles=6"]  # fmt: skip
-    env = dict(os.environ, RL_WARNINGS="0", MPLBACKEND="Agg")
+    env = dict(os.environ, MPLBACKEND="Agg")
     first = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
     assert first.returncode == 0, first.stderr
     run = tmp_path / "rescue_1-small_empty-base" / "seed_0"

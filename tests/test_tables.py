@@ -77,3 +77,15 @@ def test_paper_suite_presets_and_one_resumable_run(tmp_path):
     assert len(result["evaluation"]["episodes"]) == 1
     assert paper.main(args) == 0  # finished: kept as it is
     assert tables.load_results(tmp_path / "results")["rescue_1-small_empty-base"][0]["seed"] == 0
+
+
+def test_a_finished_episode_holds_its_final_count_in_the_mean_curve():
+    from marl_agents.evaluate import TICK_GRID, mean_curve
+
+    # The 10th object at tick 3876: between grid points, and the episode's last tick.
+    episode = {"ticks": [0, 1200, 3876], "objects": [0, 9, 10]}
+    short = {"ticks": [0, 150], "objects": [0, 1]}
+    curve = mean_curve([episode, episode])
+    assert curve[-1] == 10.0 and len(curve) == 3900 // TICK_GRID + 1
+    assert curve[1200 // TICK_GRID] == 9.0 and curve[3800 // TICK_GRID] == 9.0  # interpolated, then floored
+    assert mean_curve([episode, short])[-1] == (10 + 1) / 2

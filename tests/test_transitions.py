@@ -128,3 +128,27 @@ def test_overrides_parse_and_bad_keys_or_values_are_refused():
     cfg = train_config("rescue_1-small_empty-base", env={"max_cycles": 5})
     with pytest.raises(TypeError):
         cfg.env["max_cycles"] = 6  # frozen, env included
+
+
+def test_the_warm_up_follows_an_overridden_budget():
+    assert train_config("lifting_4-small_empty-ours", total_decisions=2000).warmup_decisions == 50  # 1/40
+    assert train_config("rescue_1-small_empty-base", total_decisions=900).warmup_decisions == 22
+    assert train_config("lifting_4-small_empty-ours", total_decisions=2000, warmup_decisions=7).warmup_decisions == 7
+    assert train_config("lifting_4-small_empty-ours").warmup_decisions == 4000
+
+
+@pytest.mark.parametrize(
+    ("overrides", "cores", "threads"),
+    [
+        ({}, 2, 2),  # one env in the learner's process, sequential: every core for the update
+        ({"overlap_updates": True}, 2, 1),  # an env worker process and the acting thread take one core each...
+        ({"overlap_updates": True}, 16, 14),
+        ({"num_workers": 4}, 16, 12),  # ...and every env worker process one
+        ({"num_workers": 4}, 2, 1),  # never fewer than one
+        ({"torch_threads": 3}, 2, 3),  # asked for: as asked
+    ],
+)
+def test_learner_threads_leave_a_core_to_each_env_worker_and_the_acting_thread(overrides, cores, threads):
+    from marl_agents.trainer import learner_threads
+
+    assert learner_threads(train_config("lifting_4-small_empty-ours", **overrides), cores=cores) == threads

@@ -6,7 +6,7 @@
 
 For every (experiment, seed) of the config: train (or resume an interrupted run, or skip a finished one), then
 evaluate with the paper's protocol. Runs land in ``<runs_root>/<experiment>/seed_<seed>/`` with their config,
-checkpoints, logs and ``eval/policy.json``. The loop itself is ``marl_agents.train.Trainer``; read it top to bottom.
+checkpoints, logs and ``eval/policy.json``. The loop itself is ``marl_agents.trainer.Trainer``; read it top to bottom.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import yaml
 
 from marl_agents.config import ConfigError, parse_overrides, train_config
 from marl_agents.evaluate import evaluate_run
-from marl_agents.train import train_or_resume
+from marl_agents.trainer import train_or_resume
 
 RECIPE_KEYS = {"family", "runs_root", "seeds", "train", "evaluate", "experiments"}
 

@@ -1,0 +1,74 @@
+"""marl-train: independent double DQN on a paper experiment (marl-train <experiment> [key=value ...]).
+
+    marl-train rescue_1-small_empty-base network=fast
+    marl-train lifting_4-small_divider-ours network=fast num_workers=2 --run-dir runs/my_run
+    marl-train --resume runs/my_run
+
+The paper's schedule comes from the experiment name; any config key can be overridden as key=value (values are
+read as YAML; env keywords as env.<name>=...). Ctrl-C saves a checkpoint and stops; --resume continues exactly.
+The loop is :class:`marl_agents.trainer.Trainer`. This module imports PyTorch only once a run starts, so --help is
+instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from marl_agents.checkpoint import CheckpointError
+from marl_agents.config import ConfigError, config_keys_help, parse_overrides, train_config
+
+INTERRUPTED = 130  # the shell's status for a command stopped by SIGINT
+
+
+def default_run_dir(experiment: str) -> Path:
+    import time
+
+    return Path("runs") / f"{experiment}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="marl-train", description=__doc__.split("\n\n")[0],
+                                     epilog=config_keys_help(),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser.add_argument("experiment", nargs="?", help="a paper experiment name, e.g. rescue_1-small_empty-base")
+    parser.add_argument("overrides", nargs="*", help="config overrides key=value (env keywords as env.<name>=...)")
+    parser.add_argument("--run-dir", type=Path, help="where to write the run (default: runs/<experiment>-<time>)")
+    parser.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from marl_agents.trainer import Trainer, TrainingInterrupted  # PyTorch from here on
+
+    try:
+        if args.resume is not None:
+            trainer = Trainer.resume(args.resume, progress=not args.no_progress)
+        else:
+            if args.experiment is None:
+                raise ConfigError("give an experiment name (see sim_env.experiments()) or --resume RUN_DIR")
+            config = train_config(args.experiment, **parse_overrides(args.overrides))
+            trainer = Trainer(config, args.run_dir or default_run_dir(config.experiment),
+                              progress=not args.no_progress)  # fmt: skip
+    except (ConfigError, CheckpointError) as exc:
+        print(f"marl-train: {exc}", file=sys.stderr)
+        return 2
+    try:
+        final = trainer.train()
+    except TrainingInterrupted as stop:
+        print(f"marl-train: {stop}; continue with: marl-train --resume {trainer.run_dir}", file=sys.stderr)
+        return INTERRUPTED
+    except KeyboardInterrupt:  # a second Ctrl-C while the checkpoint was being written
+        print(f"marl-train: interrupted; the last complete checkpoint is in {trainer.run_dir}", file=sys.stderr)
+        return INTERRUPTED
+    finally:
+        trainer.close()
+    print(f"trained {trainer.config.experiment} for {trainer.step} decisions; policy: {final}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
