@@ -183,6 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     cpu = torch.device("cpu")
     results: dict[str, Any] = {"updates_per_s": {}, "update_speedup": {}}
+    rate = updates_per_second("fast_fullres", cpu, args.fast_updates, **UPDATE_MODES["baseline"])
+    results["updates_per_s"]["fast_fullres/cpu/baseline"] = rate
+    print(f"fast_fullres cpu baseline (the first CPU network as first run): {rate:.3f} updates/s", flush=True)
     for network, n in (("fast", args.fast_updates), ("paper", args.paper_updates)):
         for mode, overrides in UPDATE_MODES.items():
             rate = updates_per_second(network, cpu, n, **overrides)

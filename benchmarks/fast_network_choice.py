@@ -1,11 +1,12 @@
-"""How the ``fast`` network's width was chosen: learning per minute of CPU on single-robot rescue.
+"""How the CPU network was chosen: learning per minute of CPU on single-robot rescue.
 
-    python -m benchmarks.fast_network_choice [--widths 16 24 32] [--decisions 900]
+    python -m benchmarks.fast_network_choice [--candidates fast:16 fast:24 fast_fullres:16] [--decisions 900]
 
-For each width: the batch-32 update time, then a training run of ``rescue_1-small_empty-base`` on the README demo's
-compressed schedule; reported are the decisions until the first episode that rescues all 10 objects, the objects
-per episode over the last third of training, and the estimated minutes to learn (decisions to learn x measured
-seconds per decision of the run). Run it on an otherwise idle machine: the minutes are wall time.
+For each candidate (a registered network and its width): the batch-32 update time, then a training run of
+``rescue_1-small_empty-base`` on the README demo's compressed schedule; reported are the decisions until the first
+episode that rescues all 10 objects, the objects per episode over the last third of training, and the estimated
+minutes to learn (decisions to learn x measured seconds per decision of the run). Run it on an otherwise idle
+machine: the minutes are wall time.
 """
 
 from __future__ import annotations
@@ -29,10 +30,20 @@ from marl_agents.trainer import Trainer
 OUTPUT = Path("benchmarks/results/fast_network_choice.json")
 
 
-def one_width(width: int, decisions: int, seed: int) -> dict:
-    networks.NETWORKS["fast"] = functools.partial(networks.FastFCN, width=width)
-    update_s = 1.0 / updates_per_second("fast", torch.device("cpu"), 10)
-    config = train_config("rescue_1-small_empty-base", network="fast", total_decisions=decisions,
+def one_candidate(candidate: str, decisions: int, seed: int) -> dict:
+    network, _, width_text = candidate.partition(":")
+    width = int(width_text or 16)
+    registered = networks.NETWORKS[network]
+    networks.NETWORKS[network] = functools.partial(registered, width=width)
+    try:
+        return _measure(network, width, decisions, seed)
+    finally:
+        networks.NETWORKS[network] = registered
+
+
+def _measure(network: str, width: int, decisions: int, seed: int) -> dict:
+    update_s = 1.0 / updates_per_second(network, torch.device("cpu"), 10)
+    config = train_config("rescue_1-small_empty-base", network=network, total_decisions=decisions,
                           checkpoint_every=10**9,
                           target_update_every=max(10, decisions // 10), seed=seed)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
@@ -47,7 +58,7 @@ def one_width(width: int, decisions: int, seed: int) -> dict:
     first = next((int(r["step"]) for r in rows if int(r["objects"]) >= 10), None)
     late = [int(r["objects"]) for r in rows if int(r["step"]) > config.total_steps * 2 / 3]
     per_decision = wall / config.total_steps
-    return {"width": width, "update_s": update_s, "decisions_to_first_full_rescue": first,
+    return {"network": network, "width": width, "update_s": update_s, "decisions_to_first_full_rescue": first,
             "late_objects_mean": sum(late) / len(late) if late else None, "seconds_per_decision": per_decision,
             "minutes_to_learn": None if first is None else first * per_decision / 60, "wall_s": wall}  # fmt: skip
 
@@ -56,13 +67,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.fast_network_choice", description=__doc__.split("\n")[0]
     )
-    parser.add_argument("--widths", type=int, nargs="+", default=[16, 24, 32])
+    parser.add_argument("--candidates", nargs="+", default=["fast:16", "fast:24", "fast_fullres:16"],
+                        help="network:width pairs")  # fmt: skip
     parser.add_argument("--decisions", type=int, default=900)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     rows = []
-    for width in args.widths:
-        row = one_width(width, args.decisions, args.seed)
+    for candidate in args.candidates:
+        row = one_candidate(candidate, args.decisions, args.seed)
         rows.append(row)
         print(json.dumps(row), flush=True)
     OUTPUT.parent.mkdir(parents=True, exist_ok=True)

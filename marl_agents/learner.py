@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,20 +72,6 @@ class Precision:
         if self.dtype is None:
             return contextlib.nullcontext()
         return torch.autocast(self.device_type, dtype=self.dtype)
-
-
-@contextlib.contextmanager
-def eval_mode(*modules: nn.Module) -> Iterator[None]:
-    """Eval mode and no gradients for the block, then each module's previous mode."""
-    previous = [m.training for m in modules]
-    for m in modules:
-        m.eval()
-    try:
-        with torch.no_grad():
-            yield
-    finally:
-        for m, mode in zip(modules, previous, strict=True):
-            m.train(mode)
 
 
 class TypeLearner:
@@ -163,7 +148,7 @@ class TypeLearner:
     def q_values(self, states: np.ndarray | torch.Tensor) -> torch.Tensor:
         """Q-maps ``(B, action_channels, 96, 96)`` of the acting network for stored-layout states ``(B, C, 96, 96)``."""
         x = torch.as_tensor(states, device=self.device, dtype=torch.float32)
-        with eval_mode(self.acting_q_network):
+        with torch.inference_mode():  # the acting copies are always in eval mode
             return self.acting_q_network(x).reshape(-1, self.action_channels, MAP_SIZE, MAP_SIZE)
 
     def greedy_action(self, state: np.ndarray) -> int:
@@ -175,7 +160,7 @@ class TypeLearner:
             raise RuntimeError(f"the {self.robot_type} learner has no intention network")
         assert self.acting_intention_network is not None
         x = torch.as_tensor(observation[None], device=self.device, dtype=torch.float32)
-        with eval_mode(self.acting_intention_network):
+        with torch.inference_mode():
             logits = self.acting_intention_network(x).reshape(MAP_SIZE, MAP_SIZE)
         return torch.sigmoid(logits).cpu().numpy()
 
@@ -205,15 +190,21 @@ class TypeLearner:
 
     def _dqn_step(self, batch: TensorDictBase) -> dict[str, float]:
         self.q_network.train()
+        states = batch
+        if self.precision.dtype is not None:
+            # The loss runs the network three times on two state tensors: cast each once, not at every pass.
+            states = batch.clone(False)
+            for key in ("observation", ("next", "observation")):
+                states[key] = batch[key].to(self.precision.dtype)
         with self.precision.autocast():
-            loss = self.loss(batch)["loss"]
+            loss = self.loss(states)["loss"]
         self.optimizer.zero_grad(set_to_none=True)
         self.scaler.scale(loss).backward()
         self.scaler.unscale_(self.optimizer)
         grad_norm = torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
         self.scaler.step(self.optimizer)
         self.scaler.update()
-        td_error = batch.get("td_error")
+        td_error = states.get("td_error")
         return {
             "loss": float(loss.detach()),
             "td_error": float(td_error.abs().mean()) if td_error is not None else float("nan"),

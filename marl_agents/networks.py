@@ -129,6 +129,13 @@ class PaperFCN(nn.Module):
         return self.out(x)
 
 
+def depth_to_space(x: torch.Tensor) -> torch.Tensor:
+    """``pixel_shuffle(x, 2)`` into a contiguous (NCHW) result, from a tensor in either layout."""
+    b, c4, h, w = x.shape
+    blocks = x.permute(0, 2, 3, 1).reshape(b, h, w, c4 // 4, 2, 2).permute(0, 3, 1, 4, 2, 5)  # (b, c, h, dy, w, dx)
+    return blocks.reshape(b, c4 // 4, 2 * h, 2 * w)
+
+
 class FastFCN(nn.Module):
     """The CPU network: a small ResNet U-Net between 48 x 48 and 12 x 12, pixel-exact through space-to-depth.
 
@@ -136,10 +143,12 @@ class FastFCN(nn.Module):
     channels) and mixed by a 1x1 convolution; stride-2 basic blocks go down to 24 x 24 x 2w and 12 x 12 x 4w. The
     decoder adds a 1x1 lateral of each encoder feature to the bilinearly upsampled coarser one (feature-pyramid
     style, no concatenation at the finer scales), sees the rearranged input again at 48 x 48, and predicts each
-    2 x 2 block's four Q-values per action channel, put back in place by ``pixel_shuffle``. So every output pixel
+    2 x 2 block's four Q-values per action channel, put back in place by :func:`depth_to_space`. So every output pixel
     is computed from its own input pixel's values, as in a full-resolution head, with no work at 96 x 96: on a CPU
     a batch-32 update costs about a quarter of :class:`FullResolutionFCN`'s (``nox -s bench_learner``).
     """
+
+    lays_out_its_input = True  # its input only passes through pixel_unshuffle: a channels-last copy would be wasted
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 16):
         super().__init__()
@@ -151,7 +160,8 @@ class FastFCN(nn.Module):
         self.lateral1 = nn.Conv2d(2 * w, 2 * w, 1, bias=False)
         self.norm1 = TargetAwareBatchNorm2d(2 * w)
         self.project1 = nn.Conv2d(2 * w, w, 1, bias=False)
-        self.lateral0 = nn.Conv2d(w + s2d, w, 1, bias=False)  # the 48 x 48 feature and the input's pixels
+        self.lateral0 = nn.Conv2d(w, w, 1, bias=False)
+        self.pixels0 = nn.Conv2d(s2d, w, 1, bias=False)  # the input's pixels again (a sum, not a concatenation)
         self.norm0 = TargetAwareBatchNorm2d(w)
         self.out = nn.Conv2d(w, 4 * out_channels, 1)  # 2 x 2 Q-values per action channel and 48 x 48 cell
         _init_weights(self)
@@ -162,8 +172,8 @@ class FastFCN(nn.Module):
         f1 = self.down1(f0)
         f2 = self.down2(f1)
         y1 = F.relu(self.norm1(self.lateral1(f1) + _up(self.project2(f2), f1.shape[-2:])))
-        y0 = F.relu(self.norm0(self.lateral0(torch.cat([f0, pixels], 1)) + _up(self.project1(y1), f0.shape[-2:])))
-        return F.pixel_shuffle(self.out(y0), 2)
+        y0 = F.relu(self.norm0(self.lateral0(f0) + self.pixels0(pixels) + _up(self.project1(y1), f0.shape[-2:])))
+        return depth_to_space(self.out(y0))
 
 
 class FullResolutionFCN(nn.Module):
@@ -228,7 +238,9 @@ class FlatQValues(nn.Module):
         self.channels_last = channels_last
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        x = observation.float()
-        if self.channels_last:
+        device = observation.device.type
+        # Under autocast, straight to its dtype (the first convolution would cast a float32 copy again).
+        x = observation.to(torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32)
+        if self.channels_last and not getattr(self.network, "lays_out_its_input", False):
             x = x.contiguous(memory_format=torch.channels_last)
         return self.network(x).float().flatten(-3)

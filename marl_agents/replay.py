@@ -13,6 +13,7 @@ Checkpoints use :func:`export_buffer` / :func:`import_buffer`: plain tensors and
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,14 +37,31 @@ _SEPARATOR = "."
 _ZSTD_LEVEL = 3
 
 
+# Each stored tensor is one tag byte and its bytes: zstd-compressed maps, and small tensors (actions, rewards, flags)
+# as they are, where a zstd frame would cost more than it saves (a sampled batch decompresses 8 tensors a row).
+_RAW, _ZSTD = 0, 1
+_SMALL_BYTES = 64
+_codecs = threading.local()  # zstandard's (de)compressor objects are not shared between threads
+
+
+def _codec() -> tuple[zstandard.ZstdCompressor, zstandard.ZstdDecompressor]:
+    if not hasattr(_codecs, "pair"):
+        _codecs.pair = (zstandard.ZstdCompressor(level=_ZSTD_LEVEL), zstandard.ZstdDecompressor())
+    return _codecs.pair
+
+
 def _zstd_compress(tensor: torch.Tensor) -> torch.Tensor:
-    data = zstandard.ZstdCompressor(level=_ZSTD_LEVEL).compress(tensor.contiguous().numpy().tobytes())
-    return torch.frombuffer(bytearray(data), dtype=torch.uint8)
+    data = tensor.contiguous().numpy().tobytes()
+    small = len(data) <= _SMALL_BYTES
+    packed = bytes((_RAW,)) + data if small else bytes((_ZSTD,)) + _codec()[0].compress(data)
+    return torch.frombuffer(bytearray(packed), dtype=torch.uint8)
 
 
 def _zstd_decompress(compressed: torch.Tensor, metadata: dict) -> torch.Tensor:
-    raw = zstandard.ZstdDecompressor().decompress(compressed.numpy().tobytes())
-    return torch.frombuffer(bytearray(raw), dtype=metadata["dtype"]).reshape(metadata["shape"])
+    packed = compressed.numpy()
+    body = packed[1:]
+    raw = bytearray(body) if packed[0] == _RAW else bytearray(_codec()[1].decompress(body))
+    return torch.frombuffer(raw, dtype=metadata["dtype"]).reshape(metadata["shape"])
 
 
 def make_replay_buffer(capacity: int, batch_size: int) -> TensorDictReplayBuffer:
