@@ -21,12 +21,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -165,6 +168,34 @@ def training_speed(steps: int, **overrides: Any) -> dict[str, Any]:
             "ms_per_decision": {k: 1000 * v / steps for k, v in sorted(sections.items())}}  # fmt: skip
 
 
+@contextlib.contextmanager
+def checkout(commit: str) -> Iterator[Path]:
+    """A detached git worktree of ``commit`` in a temporary folder (removed afterwards)."""
+    with tempfile.TemporaryDirectory(prefix="bench_learner_baseline_") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), commit], check=True, capture_output=True)
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], check=False, capture_output=True)
+
+
+def training_speed_at(tree: Path, steps: int) -> dict[str, Any]:
+    """The training measurement of the code in ``tree`` (an older commit), in a subprocess that imports it.
+
+    The commit's own ``benchmarks.bench_learner.training_speed(workers, steps)`` runs: its network, precision,
+    loop and env, one env worker, as that code did by default.
+    """
+    code = ("import json, sys; from benchmarks.bench_learner import training_speed; "
+            f"print('RESULT ' + json.dumps(training_speed(1, {steps})))")  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True, check=True)
+    line = next(line for line in out.stdout.splitlines() if line.startswith("RESULT "))
+    row = json.loads(line.removeprefix("RESULT "))
+    return {"decisions": steps, "seconds": row["seconds"], "decisions_per_s": row["decisions_per_s"],
+            "threads": CORES, "ms_per_decision": {}}  # fmt: skip
+
+
 def training_configurations(workers: Sequence[int]) -> dict[str, dict[str, Any]]:
     configs = {"baseline": BASELINE, "current": {}, "overlapped": {"overlap_updates": True}}
     for n in workers:
@@ -179,6 +210,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--train-steps", type=int, default=240, help="timed training decisions per round")
     parser.add_argument("--rounds", type=int, default=2, help="alternating rounds of the training configurations")
     parser.add_argument("--workers", type=int, nargs="*", default=[2], help="env worker counts to time as well")
+    parser.add_argument(
+        "--baseline-commit",
+        metavar="REV",
+        help="also time the training loop of this commit (a git worktree), as 'baseline commit REV'",
+    )
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args(argv)
     cpu = torch.device("cpu")
@@ -210,13 +246,16 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"(goal <= {MEMORY_FRACTION_GOAL})", flush=True)  # fmt: skip
     configs = training_configurations(args.workers)
     best: dict[str, dict[str, Any]] = {}
-    for round_ in range(args.rounds):
-        for name, overrides in configs.items():
-            row = training_speed(args.train_steps, **overrides)
-            print(f"round {round_ + 1}, {name}: {row['decisions_per_s']:.2f} decisions/s "
-                  f"({row['threads']} torch threads)", flush=True)  # fmt: skip
-            if name not in best or row["decisions_per_s"] > best[name]["decisions_per_s"]:
-                best[name] = {"configuration": name, "overrides": overrides, **row}
+    with contextlib.ExitStack() as stack:
+        old_tree = stack.enter_context(checkout(args.baseline_commit)) if args.baseline_commit else None
+        for round_ in range(args.rounds):
+            if old_tree is not None:
+                name = f"baseline commit {args.baseline_commit}"
+                row = training_speed_at(old_tree, args.train_steps)
+                print(f"round {round_ + 1}, {name}: {row['decisions_per_s']:.2f} decisions/s", flush=True)
+                if name not in best or row["decisions_per_s"] > best[name]["decisions_per_s"]:
+                    best[name] = {"configuration": name, "overrides": {}, **row}
+            _time_round(round_, configs, args.train_steps, best)
     base = best["baseline"]["decisions_per_s"]
     for row in best.values():
         row["over_baseline"] = row["decisions_per_s"] / base
@@ -224,6 +263,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     results["training_speedup"] = best["current"]["over_baseline"]
     print(f"training decisions/s, current / baseline: {results['training_speedup']:.2f}x "
           f"(goal >= {TRAINING_SPEEDUP_GOAL:.0f}x)")  # fmt: skip
+    if args.baseline_commit:
+        old = best[f"baseline commit {args.baseline_commit}"]["decisions_per_s"]
+        results["training_speedup_over_commit"] = best["current"]["decisions_per_s"] / old
+        print(f"training decisions/s, current / commit {args.baseline_commit}: "
+              f"{results['training_speedup_over_commit']:.2f}x (goal >= {TRAINING_SPEEDUP_GOAL:.0f}x)")  # fmt: skip
     for name in ("baseline", "current"):
         shares = ", ".join(f"{k} {v:.1f}" for k, v in best[name]["ms_per_decision"].items())
         print(f"ms per training decision, {name}: {shares}")
@@ -237,6 +281,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.output.write_text(json.dumps(payload, indent=2) + "\n")
     print(f"wrote {args.output}")
     return 0
+
+
+def _time_round(round_: int, configs: dict, steps: int, best: dict) -> None:
+    for name, overrides in configs.items():
+        row = training_speed(steps, **overrides)
+        print(f"round {round_ + 1}, {name}: {row['decisions_per_s']:.2f} decisions/s ({row['threads']} torch threads)",
+              flush=True)  # fmt: skip
+        if name not in best or row["decisions_per_s"] > best[name]["decisions_per_s"]:
+            best[name] = {"configuration": name, "overrides": overrides, **row}
 
 
 if __name__ == "__main__":

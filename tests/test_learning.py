@@ -1,8 +1,12 @@
-"""Learning, not just running: the fast network learns single-robot rescue on a CPU (slow: ``nox -s slow``).
+"""Learning, not just running: the fast network learns on the env (slow: ``nox -s slow``).
 
-The paper's full rescue_1 schedule (3750 decisions after a 94-decision warm-up, one update per decision, gamma 0.2)
-with the ``fast`` network takes about 25 minutes on two CPU cores. The learnt policy must rescue at least twice as
-many objects as the uniform random policy within the same simulated-tick budget, over 20 seeded test episodes.
+* Single-robot rescue on the paper's full schedule (3750 decisions after a 94-decision warm-up, one update per
+  decision, gamma 0.2): the learnt policy must rescue at least twice as many objects as the uniform random policy
+  within the same simulated-tick budget, over 20 seeded test episodes.
+* Single-robot lifting on a compressed schedule: an object earns its success reward only when it is dropped in the
+  receptacle, a decision after the lift that picked it up (the lift itself earns nothing but the value of carrying),
+  so only a learner that bootstraps gathers objects. The learnt policy must gather at least one object per episode
+  and at least twice the random policy's count in the same tick budget.
 """
 
 from __future__ import annotations
@@ -16,21 +20,36 @@ from marl_agents.config import train_config
 from marl_agents.evaluate import load_policy, objects_at, run_episodes
 from marl_agents.trainer import Trainer
 
+LIFTING_DECISIONS = 10_000  # a quarter of the paper's 40,000 for lifting_1
 
-@pytest.mark.slow
-def test_fast_network_learns_single_robot_rescue(tmp_path):
-    config = train_config("rescue_1-small_empty-base", network="fast", seed=0)
-    trainer = Trainer(config, tmp_path / "run", progress=False)
+
+def _train_and_compare(config, run_dir, episodes: int = 20) -> tuple[float, float, int]:
+    trainer = Trainer(config, run_dir, progress=False)
     try:
         trainer.train()
     finally:
         trainer.close()
-    _, policy, _ = load_policy(tmp_path / "run")
-    trained = run_episodes(config, policy, 20, seed=0, progress=False)
-    random = run_episodes(config, None, 20, seed=0, progress=False)
+    _, policy, _ = load_policy(run_dir)
+    trained = run_episodes(config, policy, episodes, seed=0, progress=False)
+    random = run_episodes(config, None, episodes, seed=0, progress=False)
     # The same tick budget for both: the shorter of the two mean episode lengths.
     budget = int(min(np.mean([e["ticks"][-1] for e in trained]), np.mean([e["ticks"][-1] for e in random])))
     learnt, chance = objects_at(trained, budget).mean(), objects_at(random, budget).mean()
-    print(json.dumps({"tick_budget": budget, "trained": learnt, "random": chance}))
+    print(json.dumps({"experiment": config.experiment, "tick_budget": budget, "trained": learnt, "random": chance}))
+    return float(learnt), float(chance), budget
+
+
+@pytest.mark.slow
+def test_fast_network_learns_single_robot_rescue(tmp_path):
+    config = train_config("rescue_1-small_empty-base", network="fast", seed=0)
+    learnt, chance, budget = _train_and_compare(config, tmp_path / "run")
+    assert learnt >= 1.0
+    assert learnt >= 2.0 * chance, f"trained {learnt:.2f} vs random {chance:.2f} objects by tick {budget}"
+
+
+@pytest.mark.slow
+def test_fast_network_learns_to_lift_and_drop_in_the_receptacle(tmp_path):
+    config = train_config("lifting_1-small_empty-base", network="fast", total_decisions=LIFTING_DECISIONS, seed=0)
+    learnt, chance, budget = _train_and_compare(config, tmp_path / "run")
     assert learnt >= 1.0
     assert learnt >= 2.0 * chance, f"trained {learnt:.2f} vs random {chance:.2f} objects by tick {budget}"
