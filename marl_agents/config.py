@@ -16,6 +16,7 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import math
 import types
 import typing
 from collections.abc import Iterable, Mapping
@@ -119,6 +120,10 @@ class TrainConfig:
                      "num_workers", "checkpoint_every", "eval_episodes"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be at least 1, got {getattr(self, name)}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"{f.name} must be a finite number, got {value!r}")
         if self.torch_threads < 0:
             raise ConfigError(f"torch_threads must be >= 0 (0 chooses from the cores), got {self.torch_threads}")
         if self.warmup_decisions < 0:

@@ -130,6 +130,13 @@ def test_overrides_parse_and_bad_keys_or_values_are_refused():
         cfg.env["max_cycles"] = 6  # frozen, env included
 
 
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf"])  # YAML's spellings, as on the command line
+@pytest.mark.parametrize("key", ["lr", "grad_clip", "momentum", "smdp_ticks_per_step"])
+def test_numbers_must_be_finite(key, value):
+    with pytest.raises(ConfigError, match=f"{key} must be a finite number"):
+        train_config("rescue_1-small_empty-base", **parse_overrides([f"{key}={value}"]))
+
+
 def test_the_warm_up_follows_an_overridden_budget():
     assert train_config("lifting_4-small_empty-ours", total_decisions=2000).warmup_decisions == 50  # 1/40
     assert train_config("rescue_1-small_empty-base", total_decisions=900).warmup_decisions == 22
