@@ -38,7 +38,7 @@ def tests(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def slow(session: nox.Session) -> None:
-    """Only the tests marked slow (the learning test: about 30 minutes on two CPU cores)."""
+    """Only the tests marked slow (the rescue learning test: about 11 minutes on two CPU cores)."""
     _install_with_torch(session, ".[test]")
     session.run("pytest", "-m", "slow", *session.posargs)
 

@@ -1,12 +1,9 @@
-"""Learning, not just running: the fast network learns on the env (slow: ``nox -s slow``).
+"""Learning, not just running: the fast network learns on the env (slow: ``nox -s slow``, about 11 minutes).
 
-* Single-robot rescue on the paper's full schedule (3750 decisions after a 94-decision warm-up, one update per
-  decision, gamma 0.2): the learnt policy must rescue at least twice as many objects as the uniform random policy
-  within the same simulated-tick budget, over 20 seeded test episodes.
-* Single-robot lifting on a compressed schedule: an object earns its success reward only when it is dropped in the
-  receptacle, a decision after the lift that picked it up (the lift itself earns nothing but the value of carrying),
-  so only a learner that bootstraps gathers objects. The learnt policy must gather at least one object per episode
-  and at least twice the random policy's count in the same tick budget.
+Single-robot rescue on the paper's full schedule (3750 decisions after a 94-decision warm-up, one update per
+decision, gamma 0.2): the learnt policy must rescue at least twice as many objects as the uniform random policy
+within the same simulated-tick budget, over 20 seeded test episodes. (The learning test that needs bootstrapping
+is ``tests/test_learning_bootstrap.py``, in the fast suite.)
 """
 
 from __future__ import annotations
@@ -19,8 +16,6 @@ import pytest
 from marl_agents.config import train_config
 from marl_agents.evaluate import load_policy, objects_at, run_episodes
 from marl_agents.trainer import Trainer
-
-LIFTING_DECISIONS = 10_000  # a quarter of the paper's 40,000 for lifting_1
 
 
 def _train_and_compare(config, run_dir, episodes: int = 20) -> tuple[float, float, int]:
@@ -42,14 +37,6 @@ def _train_and_compare(config, run_dir, episodes: int = 20) -> tuple[float, floa
 @pytest.mark.slow
 def test_fast_network_learns_single_robot_rescue(tmp_path):
     config = train_config("rescue_1-small_empty-base", network="fast", seed=0)
-    learnt, chance, budget = _train_and_compare(config, tmp_path / "run")
-    assert learnt >= 1.0
-    assert learnt >= 2.0 * chance, f"trained {learnt:.2f} vs random {chance:.2f} objects by tick {budget}"
-
-
-@pytest.mark.slow
-def test_fast_network_learns_to_lift_and_drop_in_the_receptacle(tmp_path):
-    config = train_config("lifting_1-small_empty-base", network="fast", total_decisions=LIFTING_DECISIONS, seed=0)
     learnt, chance, budget = _train_and_compare(config, tmp_path / "run")
     assert learnt >= 1.0
     assert learnt >= 2.0 * chance, f"trained {learnt:.2f} vs random {chance:.2f} objects by tick {budget}"
