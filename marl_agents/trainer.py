@@ -254,8 +254,6 @@ class Trainer:
     def _start_updates(self) -> None:
         """One update of every type that can: sampled here, run here or in the background thread."""
         self._finish_updates()
-        for learner in self.policy.learners.values():
-            learner.sync_acting()  # acting now reads the weights after every update started so far
         with self._timed("sample"):
             batches = {kind: learner.sample() for kind, learner in self.policy.learners.items()
                        if learner.can_update()}  # fmt: skip
@@ -264,9 +262,11 @@ class Trainer:
         if self._executor is None:
             with self._timed("update"):
                 self._record(self._run_updates(batches))
-            for learner in self.policy.learners.values():
-                learner.sync_acting()
-        else:
+        for learner in self.policy.learners.values():
+            # Sequential: the weights after this update. Overlapped: after every update finished so far (joins for
+            # target copies and checkpoints do not refresh them, so acting is the same with or without those joins).
+            learner.sync_acting()
+        if self._executor is not None:
             self._pending = self._executor.submit(self._run_updates, batches)
 
     def _run_updates(self, batches: dict) -> dict[str, dict[str, float]]:
