@@ -129,6 +129,30 @@ class PaperFCN(nn.Module):
         return self.out(x)
 
 
+def space_to_depth(x: torch.Tensor) -> torch.Tensor:
+    """The 2 x 2 space-to-depth of ``x`` ``(B, C, H, W)``: channels-last ``(B, 4C, H/2, W/2)``, channels in (dy, dx, c)
+    order.
+
+    ``pixel_unshuffle`` orders them (c, dy, dx) and returns NCHW, which every convolution then copies to channels-last
+    again (twice per pass here, and again in the backward); this order is one copy from a channels-last view.
+    """
+    b, c, h, w = x.shape
+    pixels = x.contiguous(memory_format=torch.channels_last).permute(0, 2, 3, 1)  # (b, h, w, c), a view
+    blocks = pixels.reshape(b, h // 2, 2, w // 2, 2, c).permute(0, 1, 3, 2, 4, 5)  # (b, h/2, w/2, dy, dx, c)
+    return blocks.reshape(b, h // 2, w // 2, 4 * c).permute(0, 3, 1, 2)
+
+
+class SpaceToDepthConv2d(nn.Conv2d):
+    """A 1x1 convolution of :func:`space_to_depth`'s output whose weights keep ``pixel_unshuffle``'s (c, dy, dx)
+    channel order, so its parameters, initialisation and function are those of a 1x1 convolution after
+    ``pixel_unshuffle``."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out_channels, in_channels = self.weight.shape[:2]
+        weight = self.weight.view(out_channels, in_channels // 4, 4, 1, 1).transpose(1, 2)
+        return self._conv_forward(x, weight.reshape(out_channels, in_channels, 1, 1), self.bias)
+
+
 def depth_to_space(x: torch.Tensor) -> torch.Tensor:
     """``pixel_shuffle(x, 2)`` into a contiguous (NCHW) result, from a tensor in either layout."""
     b, c4, h, w = x.shape
@@ -139,7 +163,7 @@ def depth_to_space(x: torch.Tensor) -> torch.Tensor:
 class FastFCN(nn.Module):
     """The CPU network: a small ResNet U-Net between 48 x 48 and 12 x 12, pixel-exact through space-to-depth.
 
-    The 96 x 96 input is rearranged losslessly into 48 x 48 x 4C (``pixel_unshuffle``: each 2 x 2 block's pixels as
+    The 96 x 96 input is rearranged losslessly into 48 x 48 x 4C (:func:`space_to_depth`: each 2 x 2 block's pixels as
     channels) and mixed by a 1x1 convolution; stride-2 basic blocks go down to 24 x 24 x 2w and 12 x 12 x 4w. The
     decoder adds a 1x1 lateral of each encoder feature to the bilinearly upsampled coarser one (feature-pyramid
     style, no concatenation at the finer scales), sees the rearranged input again at 48 x 48, and predicts each
@@ -148,12 +172,13 @@ class FastFCN(nn.Module):
     a batch-32 update costs about a quarter of :class:`FullResolutionFCN`'s (``nox -s bench_learner``).
     """
 
-    lays_out_its_input = True  # its input only passes through pixel_unshuffle: a channels-last copy would be wasted
+    lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 16):
         super().__init__()
         w, s2d = width, 4 * in_channels
-        self.stem = _conv_bn_relu(s2d, w, 1)  # 48: a 2x2 stride-2 convolution, as a 1x1 on the rearranged input
+        # 48: a 2x2 stride-2 convolution, as a 1x1 on the rearranged input
+        self.stem = nn.Sequential(SpaceToDepthConv2d(s2d, w, 1, bias=False), TargetAwareBatchNorm2d(w), nn.ReLU(True))
         self.down1 = BasicBlock(w, 2 * w, 2)  # 24
         self.down2 = BasicBlock(2 * w, 4 * w, 2)  # 12
         self.project2 = nn.Conv2d(4 * w, 2 * w, 1, bias=False)
@@ -161,13 +186,13 @@ class FastFCN(nn.Module):
         self.norm1 = TargetAwareBatchNorm2d(2 * w)
         self.project1 = nn.Conv2d(2 * w, w, 1, bias=False)
         self.lateral0 = nn.Conv2d(w, w, 1, bias=False)
-        self.pixels0 = nn.Conv2d(s2d, w, 1, bias=False)  # the input's pixels again (a sum, not a concatenation)
+        self.pixels0 = SpaceToDepthConv2d(s2d, w, 1, bias=False)  # the input again (a sum, not a concatenation)
         self.norm0 = TargetAwareBatchNorm2d(w)
         self.out = nn.Conv2d(w, 4 * out_channels, 1)  # 2 x 2 Q-values per action channel and 48 x 48 cell
         _init_weights(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pixels = F.pixel_unshuffle(x, 2)
+        pixels = space_to_depth(x)
         f0 = self.stem(pixels)
         f1 = self.down1(f0)
         f2 = self.down2(f1)

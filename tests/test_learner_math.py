@@ -11,7 +11,7 @@ import torch
 import sim_env
 from marl_agents.config import train_config
 from marl_agents.learner import TypeLearner, batch_from_arrays
-from marl_agents.networks import build_network
+from marl_agents.networks import SpaceToDepthConv2d, build_network, depth_to_space, space_to_depth
 from marl_agents.policy import TeamPolicy
 from marl_agents.transitions import MacroTransition
 
@@ -82,6 +82,23 @@ def test_gradients_reach_every_layer_of_both_networks():
         out.square().mean().backward()
         missing = [n for n, p in net.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
         assert not missing, f"{name}: no gradient in {missing}"
+
+
+def test_fast_network_rearrangements_are_exact_and_keep_pixel_unshuffle_weights():
+    x = torch.arange(2 * 3 * 6 * 8, dtype=torch.float32).reshape(2, 3, 6, 8)
+    blocks = space_to_depth(x)
+    assert blocks.shape == (2, 12, 3, 4) and blocks.is_contiguous(memory_format=torch.channels_last)
+    # Channels in (dy, dx, c) order: the same values as pixel_unshuffle's (c, dy, dx), permuted.
+    unshuffled = torch.nn.functional.pixel_unshuffle(x, 2)
+    order = [c * 4 + d for d in range(4) for c in range(3)]
+    assert torch.equal(blocks, unshuffled[:, order])
+    assert torch.equal(depth_to_space(torch.nn.functional.pixel_unshuffle(x, 2)), x)
+    # The convolution's weights keep pixel_unshuffle's order: it computes what a 1x1 convolution after it computes.
+    torch.manual_seed(0)
+    conv = SpaceToDepthConv2d(12, 5, 1)
+    plain = torch.nn.Conv2d(12, 5, 1)
+    plain.load_state_dict(conv.state_dict())
+    torch.testing.assert_close(conv(blocks), plain(unshuffled))
 
 
 def test_paper_network_features_are_24x24x512():
