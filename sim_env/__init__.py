@@ -17,7 +17,9 @@ from sim_env.config import INTENTIONS, TASKS, EnvConfig, make_config
 from sim_env.errors import (
     ActionTypeError,
     EpisodeOverError,
+    IgnoredOptionsWarning,
     InvalidActionError,
+    InvalidArgumentError,
     InvalidConfigError,
     PlacementError,
     SimEnvError,
@@ -36,12 +38,20 @@ def parallel_env(experiment: str | None = None, *, render_mode: str | None = Non
 
     Keywords given with an experiment name override its settings.
     """
+    return SpatialIntentionParallelEnv(env_config(experiment, **kwargs), render_mode=render_mode)
+
+
+def env_config(experiment: str | None = None, **kwargs: Any) -> EnvConfig:
+    """The validated :class:`EnvConfig` that :func:`parallel_env` would build, without building anything.
+
+    Raises a :class:`SimEnvError` (a ``ValueError`` or ``TypeError``) naming the bad keyword or value.
+    """
     settings: dict[str, Any] = {}
     if experiment is not None:
         settings = experiment_settings(experiment)
         settings.pop("variant")
     settings.update(kwargs)
-    return SpatialIntentionParallelEnv(make_config(**settings), render_mode=render_mode)
+    return make_config(**settings)
 
 
 def experiments() -> tuple[str, ...]:
@@ -83,7 +93,9 @@ __all__ = [
     "ActionTypeError",
     "EnvConfig",
     "EpisodeOverError",
+    "IgnoredOptionsWarning",
     "InvalidActionError",
+    "InvalidArgumentError",
     "InvalidConfigError",
     "PlacementError",
     "SimEnvError",
@@ -91,6 +103,7 @@ __all__ = [
     "UnknownNameError",
     "__version__",
     "env",
+    "env_config",
     "experiment_names",
     "experiment_settings",
     "experiments",

@@ -18,6 +18,9 @@ INTENTION_CHANNELS = ("spatial", "nonspatial")
 CAMERA_NAMES = ("raycast", "render")
 MAX_GROUPS = 4
 MAX_ROBOTS_PER_GROUP = 8
+# Below these the robots (about 0.2 m wide) and their surroundings no longer fit in a meaningful raster.
+MIN_PIXELS_PER_METRE = 16
+MIN_ACTION_MAP_SIZE = 8
 
 TeamSpec = str | Mapping[str, int] | Sequence[tuple[str, int]]
 
@@ -129,6 +132,11 @@ class EnvConfig:
             _check_int("max_cycles", self.max_cycles, 1)
         if not isinstance(self.rewards, RewardWeights):
             object.__setattr__(self, "rewards", make_reward_weights(self.rewards))
+        _check_int("pixels_per_metre", self.pixels_per_metre, MIN_PIXELS_PER_METRE)
+        _check_int("action_map_size", self.action_map_size, MIN_ACTION_MAP_SIZE)
+        if self.action_map_size % 2:
+            # The agent sits on the corner between the map's four central pixels.
+            raise InvalidConfigError(f"action_map_size must be even, got {self.action_map_size!r}")
 
     @property
     def num_robots(self) -> int:
@@ -151,7 +159,7 @@ def make_reward_weights(values: Mapping[str, float]) -> RewardWeights:
     for key in values:
         if key not in valid:
             raise UnknownNameError("reward term", key, valid)
-    return RewardWeights(**{k: float(v) for k, v in values.items()})
+    return RewardWeights(**values)  # RewardWeights refuses anything but finite numbers, naming the term
 
 
 def make_config(**kwargs) -> EnvConfig:

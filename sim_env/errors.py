@@ -7,6 +7,7 @@ everything raised on purpose by this package.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterable
 
 
@@ -17,11 +18,19 @@ class SimEnvError(Exception):
 class UnknownNameError(SimEnvError, ValueError):
     """A name (layout, robot type, task, experiment, config key, ...) that is not registered."""
 
-    def __init__(self, kind: str, name: object, valid: Iterable[str]):
+    def __init__(self, kind: str, name: object, valid: Iterable[str], note: str = ""):
         self.kind = kind
         self.name = name
         self.valid = sorted(valid)
-        super().__init__(f"unknown {kind} {name!r}; valid {kind}s are: {', '.join(self.valid)}")
+        self.suggestions = closest_names(name, self.valid)
+        hint = f" (did you mean {' or '.join(map(repr, self.suggestions))}?)" if self.suggestions else ""
+        note = f" ({note})" if note else ""
+        super().__init__(f"unknown {kind} {name!r}{hint}{note}; valid {kind}s are: {', '.join(self.valid)}")
+
+
+def closest_names(name: object, valid: Iterable[str], count: int = 3) -> list[str]:
+    """The valid names closest to a mistyped one (difflib's ratio), best first; empty when none is close."""
+    return difflib.get_close_matches(str(name), list(valid), n=count, cutoff=0.6)
 
 
 class InvalidConfigError(SimEnvError, ValueError):
@@ -34,6 +43,15 @@ class InvalidActionError(SimEnvError, ValueError):
 
 class ActionTypeError(SimEnvError, TypeError):
     """An action of the wrong Python type (floats, strings, arrays of the wrong shape, ...)."""
+
+
+class InvalidArgumentError(SimEnvError, ValueError, TypeError):
+    """A call argument that is not valid (reset's ``seed`` or ``options``, ``render_mode``); a ``ValueError`` and a
+    ``TypeError`` alike, since a wrong type and a wrong value of it are the same mistake to a caller."""
+
+
+class IgnoredOptionsWarning(UserWarning):
+    """``reset`` was given options, which this env does not take (they are ignored)."""
 
 
 class EpisodeOverError(SimEnvError, ValueError):

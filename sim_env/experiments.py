@@ -59,8 +59,8 @@ def experiment_settings(name: str) -> dict:
     """Keyword arguments of :func:`sim_env.parallel_env` for an experiment name, plus ``variant``."""
     if not isinstance(name, str) or name not in _NAMES:
         m = EXPERIMENT_PATTERN.match(name) if isinstance(name, str) else None
-        hint = "" if m else " (experiment names look like '<team>-<layout>-<variant>')"
-        raise UnknownNameError("experiment" + hint, name, _NAMES)
+        note = "" if m else "experiment names look like '<team>-<layout>-<variant>'"
+        raise UnknownNameError("experiment", name, _NAMES, note)
     team, layout, variant = name.split("-")
     v = VARIANTS[variant]
     return {

@@ -47,6 +47,9 @@ paper experiment name as the first argument.
 
 from __future__ import annotations
 
+import numbers
+import warnings
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium
@@ -55,7 +58,13 @@ from pettingzoo import ParallelEnv
 
 from sim_env.config import EnvConfig
 from sim_env.core import Simulation
-from sim_env.errors import ActionTypeError, EpisodeOverError, InvalidActionError
+from sim_env.errors import (
+    ActionTypeError,
+    EpisodeOverError,
+    IgnoredOptionsWarning,
+    InvalidActionError,
+    InvalidArgumentError,
+)
 from sim_env.mapping.observation import Observer
 from sim_env.rendering import Renderer
 from sim_env.robots.robot import RobotState
@@ -77,12 +86,16 @@ class SpatialIntentionParallelEnv(ParallelEnv):
 
     def __init__(self, config: EnvConfig, render_mode: str | None = None):
         if render_mode is not None and render_mode not in RENDER_MODES:
-            raise InvalidActionError(f"unknown render_mode {render_mode!r}; valid: None, {', '.join(RENDER_MODES)}")
+            raise InvalidArgumentError(f"unknown render_mode {render_mode!r}; valid: None, {', '.join(RENDER_MODES)}")
         self.config = config
         self.render_mode = render_mode
         self.max_cycles = config.max_cycles
         self.sim = Simulation(config)
-        self.observer = Observer(self.sim)
+        try:
+            self.observer = Observer(self.sim)
+        except BaseException:
+            self.sim.world.close()  # a refused construction leaves no PyBullet client behind
+            raise
         self.possible_agents = list(self.sim.names)
         self.agents: list[str] = []
         self._index = {name: i for i, name in enumerate(self.possible_agents)}
@@ -126,7 +139,18 @@ class SpatialIntentionParallelEnv(ParallelEnv):
 
     # -- episode ---------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
-        self.sim.reset(seed)
+        """Start an episode. ``seed``: a non-negative integer (or None to continue the current seed's stream).
+        ``options``: this env takes none; a non-empty mapping is ignored with an :class:`IgnoredOptionsWarning`."""
+        if seed is not None and (isinstance(seed, bool | np.bool_) or not isinstance(seed, numbers.Integral)
+                                 or seed < 0):  # fmt: skip
+            raise InvalidArgumentError(f"reset seed must be a non-negative integer or None, got {seed!r}")
+        if options is not None and not isinstance(options, Mapping):
+            raise InvalidArgumentError(f"reset options must be a mapping or None, got {options!r}")
+        if options:
+            # Not an error: PettingZoo's API tests pass options={"options": 1} and expect a reset. Not silent either.
+            warnings.warn(f"reset ignores the options {sorted(map(str, options))}: this env takes none",
+                          IgnoredOptionsWarning, stacklevel=2)  # fmt: skip
+        self.sim.reset(None if seed is None else int(seed))
         self.observer.reset()
         self.agents = list(self.possible_agents)
         self._done = False

@@ -92,7 +92,10 @@ def test_step_before_reset():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"layout": "small_maze"}, "unknown layout 'small_maze'; valid layouts are: large_doors"),
+        (
+            {"layout": "small_maze"},
+            r"unknown layout 'small_maze' \(did you mean 'small_empty' or 'small_divider'\?\); valid layouts",
+        ),
         ({"team": "lifting_2_flying_2"}, "unknown robot type 'flying'.*lifting, pushing, rescue, throwing"),
         ({"task": "sorting"}, "unknown task 'sorting'.*foraging, rescue"),
         ({"intention": "telepathy"}, "unknown intention 'telepathy'"),

@@ -17,6 +17,9 @@ TEAMS = [("lifting_4", "foraging"), ("pushing_4", "foraging"), ("lifting_2_throw
          ("lifting_2_pushing_2", "foraging"), ("rescue_4", "rescue")]  # fmt: skip
 CASES = [pytest.param(layout, team, task, id=f"{team}-{layout}") for layout in LAYOUTS for team, task in TEAMS]
 CYCLES = 25
+# The API tests call reset(seed=0, options={"options": 1}) to check that reset takes options; the env says it ignores
+# them (sim_env.IgnoredOptionsWarning), which is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::sim_env.IgnoredOptionsWarning")
 
 
 @pytest.mark.parametrize(("layout", "team", "task"), CASES)

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, fields
+
+from sim_env.errors import InvalidConfigError
 
 REWARD_TERMS = ("success", "partial", "obstacle_collision", "robot_collision", "pointless_drop")
 
@@ -24,6 +28,13 @@ class RewardWeights:
     obstacle_collision: float = 0.25
     robot_collision: float = 1.0
     pointless_drop: float = 0.25
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise InvalidConfigError(f"reward weight {f.name} must be a finite number, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
 
 
 def success_reward(num_objects: int, weights: RewardWeights) -> float:

@@ -6,6 +6,7 @@ call per request, which matters at thousands of calls per decision).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -33,6 +34,17 @@ def yaw_of(quaternion: tuple[float, float, float, float]) -> float:
     """The heading (rotation about z) of an (x, y, z, w) quaternion."""
     qx, qy, qz, qw = quaternion
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+@functools.lru_cache(maxsize=1024)
+def hull_vertices(triangle: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float, float], ...]:
+    """A corner piece's prism vertices (its triangle at the floor and at wall height), built once per triangle.
+
+    ``createCollisionShape(vertices=...)`` keeps two references to every vertex tuple it is given and never drops
+    them: new tuples at each reset leaked about 7.6 KB per reset of a room with rounded corners. Handing it the same
+    tuples every time leaks nothing (a room has at most a few distinct corner triangles).
+    """
+    return tuple((x, y, z) for x, y in triangle for z in (0.0, WALL_HEIGHT))
 
 
 class World:
@@ -129,7 +141,7 @@ class World:
                 # The collision hull from the vertices, as the reference builds it (a hull loaded from a file
                 # collides differently); the visual mesh from a file (see mesh_file) of the shape relative to the
                 # apex, so every room shares the same twelve files.
-                verts = [(x, y, z) for x, y in tri for z in (0.0, WALL_HEIGHT)]
+                verts = hull_vertices(tuple(map(tuple, np.asarray(tri, dtype=float).tolist())))
                 col = p.createCollisionShape(p.GEOM_MESH, vertices=verts, physicsClientId=cid)
                 local_verts = [(x, y, z) for x, y in local for z in (0.0, WALL_HEIGHT)]
                 vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file(local_verts, prism_indices()),
