@@ -12,11 +12,9 @@ and the evaluation. ``python -m benchmarks.tables`` turns those files into the p
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import subprocess
-import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -29,6 +27,8 @@ from benchmarks.paper_values import TABLES
 from marl_agents.config import ConfigError, parse_overrides, train_config
 from marl_agents.evaluate import evaluate_run
 from marl_agents.trainer import resolve_device, train_or_resume
+from sim_env.cli import CommandParser, bounded_int, refuse
+from sim_env.errors import closest_names
 
 PRESETS = {"foraging": "I", "rescue": "II", "comparisons": "III"}
 DEFAULT_RUNS = Path("runs/paper")
@@ -93,11 +93,11 @@ def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_r
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.paper", description=__doc__.split("\n\n")[0])
+    parser = CommandParser(prog="python -m benchmarks.paper", description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), action="append", help="a table's experiments")
     parser.add_argument("--experiments", nargs="+", default=[], help="experiment names (sim_env.experiments())")
-    parser.add_argument("--seeds", type=int, default=1, help="train seeds 0 .. N-1 (default 1)")
-    parser.add_argument("--episodes", type=int, help="test episodes per run (default: the config's, 20)")
+    parser.add_argument("--seeds", type=bounded_int(1), default=1, help="train seeds 0 .. N-1 (default 1)")
+    parser.add_argument("--episodes", type=bounded_int(1), help="test episodes per run (default: the config's, 20)")
     parser.add_argument("--runs-root", type=Path, default=DEFAULT_RUNS)
     parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS)
     parser.add_argument("overrides", nargs="*", help="TrainConfig overrides key=value for every run")
@@ -107,11 +107,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         experiments += [e for e in preset_experiments(preset) if e not in experiments]
     if not experiments:
         parser.error("give --preset and/or --experiments")
-    if args.seeds < 1:
-        parser.error(f"--seeds must be at least 1, got {args.seeds}")
     unknown = sorted(set(experiments) - set(sim_env.experiments()))
     if unknown:
-        parser.error(f"unknown experiment(s) {', '.join(unknown)}; see sim_env.experiments()")
+        hints = "".join(f" ({name!r}: did you mean {' or '.join(close)}?)" for name in unknown
+                        if (close := closest_names(name, sim_env.experiments())))  # fmt: skip
+        parser.error(f"unknown experiment(s) {', '.join(unknown)}{hints}; see sim_env.experiments()")
     try:
         overrides = parse_overrides(args.overrides)
         for experiment in experiments:
@@ -120,8 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             for seed in range(args.seeds):
                 run_experiment(experiment, seed, overrides, args.runs_root, args.results, args.episodes)
     except ConfigError as exc:
-        print(f"benchmarks.paper: {exc}", file=sys.stderr)
-        return 2
+        return refuse(parser.prog, exc)
     return 0
 
 

@@ -35,6 +35,7 @@ _GAMMA_START = {"lifting": 4, "throwing": 4, "pushing": 4, "rescue": 0}
 WARMUP_FRACTION = 0.025  # the warm-up, in random decisions before the budget, as a fraction of the budget
 DISCOUNTS = ("constant", "smdp")
 DEVICES = ("auto", "cpu", "cuda")
+MAX_SEED = 2**32 - 1  # numpy's legacy seeding, which the trainer seeds too, takes 32 bits
 
 
 class ConfigError(ValueError):
@@ -110,9 +111,16 @@ class TrainConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "env", types.MappingProxyType(dict(self.env)))
         from marl_agents.networks import NETWORKS
-        from sim_env import experiment_settings  # here, not at import: --help stays instant
+        from sim_env import SimEnvError, env_config, experiment_settings  # here, not at import: --help stays instant
 
-        experiment_settings(self.experiment)  # raises with the valid names if unknown
+        try:
+            experiment_settings(self.experiment)
+        except SimEnvError as exc:  # the closest names and the valid ones are in its message
+            raise ConfigError(str(exc)) from exc
+        try:
+            env_config(self.experiment, **self.env)  # every env.<name> override, checked before anything is built
+        except (SimEnvError, TypeError) as exc:  # TypeError: a keyword that is not a string
+            raise ConfigError(f"env override ({_env_overrides(self.env)}): {exc}") from exc
         _choice("network", self.network, NETWORKS)  # the registry, so a registered network is accepted
         _choice("discount", self.discount, DISCOUNTS)
         _choice("device", self.device, DEVICES)
@@ -124,6 +132,11 @@ class TrainConfig:
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):
                 raise ConfigError(f"{f.name} must be a finite number, got {value!r}")
+        for name in ("momentum", "weight_decay"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"seed must be an integer in 0..{MAX_SEED}, got {self.seed}")
         if self.torch_threads < 0:
             raise ConfigError(f"torch_threads must be >= 0 (0 chooses from the cores), got {self.torch_threads}")
         if self.warmup_decisions < 0:
@@ -152,15 +165,30 @@ class TrainConfig:
 
 
 def _choice(name: str, value: Any, valid: Iterable[str]) -> None:
+    valid = list(valid)
     if value not in valid:
-        raise ConfigError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
+        raise ConfigError(f"unknown {name} {value!r}{_did_you_mean(value, valid)}; valid: {', '.join(valid)}")
+
+
+def _did_you_mean(name: Any, valid: Iterable[str]) -> str:
+    from sim_env.errors import closest_names
+
+    close = closest_names(name, valid)
+    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+
+
+def _env_overrides(env: Mapping[str, Any]) -> str:
+    return ", ".join(f"env.{k}={v!r}" for k, v in env.items()) or "none"
 
 
 def schedule(experiment: str) -> dict[str, Any]:
     """The paper's schedule for an experiment name (budget, warm-up, train frequency, gamma)."""
-    from sim_env import experiment_settings
+    from sim_env import SimEnvError, experiment_settings
 
-    settings = experiment_settings(experiment)
+    try:
+        settings = experiment_settings(experiment)
+    except SimEnvError as exc:
+        raise ConfigError(str(exc)) from exc
     team = settings["team"]
     kinds = [kind for kind, _ in team]
     n_robots = sum(count for _, count in team)
@@ -204,9 +232,10 @@ def _coerce(name: str, value: Any) -> Any:
 
 def from_dict(values: Mapping[str, Any]) -> TrainConfig:
     """A config from plain values (a saved ``config.yaml``); unknown keys are refused."""
-    unknown = sorted(set(values) - set(_FIELDS))
+    unknown = sorted(set(values) - set(_FIELDS), key=str)
     if unknown:
-        raise ConfigError(f"unknown config key(s) {', '.join(unknown)}; valid: {', '.join(_FIELDS)}")
+        hints = "".join(_did_you_mean(k, _FIELDS) for k in unknown)
+        raise ConfigError(f"unknown config key(s) {', '.join(map(str, unknown))}{hints}; valid: {', '.join(_FIELDS)}")
     if "experiment" not in values:
         raise ConfigError("the config needs an 'experiment' (a paper experiment name)")
     return TrainConfig(**{k: _coerce(k, v) if k != "experiment" else v for k, v in values.items()})
@@ -237,11 +266,16 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ConfigError(f"override {item!r} is not of the form key=value")
-        value = yaml.safe_load(raw) if raw else ""
+        try:
+            value = yaml.safe_load(raw) if raw else ""
+        except yaml.YAMLError as exc:
+            reason = " ".join(str(getattr(exc, "problem", None) or exc).split())
+            raise ConfigError(f"override {item!r}: the value is not valid YAML ({reason})") from exc
         if key.startswith("env."):
             out.setdefault("env", {})[key[4:]] = value
         elif key not in _FIELDS or key == "experiment":
-            raise ConfigError(f"unknown config key {key!r}; valid: {', '.join(k for k in _FIELDS if k != 'experiment')}"
+            valid = [k for k in _FIELDS if k != "experiment"]
+            raise ConfigError(f"unknown config key {key!r}{_did_you_mean(key, valid)}; valid: {', '.join(valid)}"
                               " (env keywords as env.<name>)")  # fmt: skip
         else:
             out[key] = value
@@ -279,8 +313,8 @@ def save_config(config: TrainConfig, path: Path) -> None:
 
 def load_config(path: Path) -> TrainConfig:
     try:
-        values = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        values = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ConfigError(f"cannot read the run config {path}: {exc}") from exc
     if not isinstance(values, dict):
         raise ConfigError(f"{path} does not hold a config mapping")

@@ -13,16 +13,16 @@ evaluation table), and the run folder (config, checkpoints, logs) under ``run/``
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import time
 from pathlib import Path
 
-from marl_agents.config import train_config
+from marl_agents.config import ConfigError, train_config
 from marl_agents.enjoy import record_episode
 from marl_agents.evaluate import load_policy, plot_curves, run_episodes, summarize
 from marl_agents.trainer import Trainer
+from sim_env.cli import CommandParser, bounded_int, refuse
 
 DEFAULT_EXPERIMENT = "rescue_1-small_empty-base"
 CUTOFFS = (2_500, 5_000, 10_000)
@@ -42,22 +42,23 @@ def results_table(summaries: dict[str, dict], experiment: str, decisions: int) -
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="marl-demo", description=__doc__.split("\n\n")[0])
+    parser = CommandParser(prog="marl-demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--experiment", default=DEFAULT_EXPERIMENT, help=f"default {DEFAULT_EXPERIMENT}")
-    parser.add_argument("--decisions", type=int, default=900, help="training budget in team decisions")
-    parser.add_argument("--episodes", type=int, default=5, help="test episodes per policy")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--decisions", type=bounded_int(10), default=900, help="training budget in team decisions")
+    parser.add_argument("--episodes", type=bounded_int(1), default=5, help="test episodes per policy")
+    parser.add_argument("--seed", type=bounded_int(0), default=0)
     parser.add_argument("--output", type=Path, default=Path("outputs/marl_demo"))
     args = parser.parse_args(argv)
-    if args.decisions < 10 or args.episodes < 1:
-        parser.error("--decisions must be at least 10 and --episodes at least 1")
     run_dir = args.output / "run"
     if run_dir.exists():
         shutil.rmtree(run_dir)  # the demo always starts fresh
     # The paper's schedule, compressed to the budget: warm-up 1/40, epsilon decay over the first 1/10.
-    config = train_config(args.experiment, network="fast", total_decisions=args.decisions,
-                          checkpoint_every=args.decisions,
-                          target_update_every=max(10, args.decisions // 10), seed=args.seed)  # fmt: skip
+    try:
+        config = train_config(args.experiment, network="fast", total_decisions=args.decisions,
+                              checkpoint_every=args.decisions,
+                              target_update_every=max(10, args.decisions // 10), seed=args.seed)  # fmt: skip
+    except ConfigError as exc:
+        return refuse(parser.prog, exc)
     start = time.perf_counter()
     trainer = Trainer(config, run_dir)
     try:

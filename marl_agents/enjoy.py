@@ -9,7 +9,6 @@ expects the most return, with the chosen pixel marked.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -20,6 +19,8 @@ from tqdm.auto import tqdm
 from marl_agents.checkpoint import CheckpointError
 from marl_agents.config import ConfigError
 from marl_agents.evaluate import EVAL_SEED_OFFSET, load_policy
+from sim_env.cli import CommandParser, bounded_int, refuse
+from sim_env.errors import SimEnvError
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 
@@ -87,18 +88,19 @@ def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="marl-enjoy", description=__doc__.split("\n\n")[0])
+    parser = CommandParser(prog="marl-enjoy", description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path, help="a run folder written by marl-train")
     parser.add_argument("--out", type=Path, help="a .gif or .mp4 file (default: <run>/eval/episode.gif)")
-    parser.add_argument("--seed", type=int, default=0, help="test episode seed offset")
-    parser.add_argument("--max-steps", type=int, default=400, help="cut the episode after this many decisions")
+    parser.add_argument("--seed", type=bounded_int(0), default=0, help="test episode seed offset")
+    parser.add_argument(
+        "--max-steps", type=bounded_int(1), default=400, help="cut the episode after this many decisions"
+    )
     args = parser.parse_args(argv)
     out = args.out or args.run / "eval" / "episode.gif"
     try:
         stats = record_episode(args.run, out, args.seed, args.max_steps)
-    except (ConfigError, CheckpointError) as exc:
-        print(f"marl-enjoy: {exc}", file=sys.stderr)
-        return 2
+    except (ConfigError, CheckpointError, SimEnvError) as exc:
+        return refuse(parser.prog, exc)
     print(f"wrote {out}: {stats['objects_gathered']} objects in {stats['simulated_ticks']} ticks")
     return 0
 

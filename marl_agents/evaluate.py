@@ -11,7 +11,6 @@ averaged over episodes. Writes ``eval/<name>.json`` and ``eval/<name>.png`` in t
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -23,6 +22,8 @@ from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked
 from marl_agents.config import ConfigError, TrainConfig, load_config
+from sim_env.cli import CommandParser, bounded_int, refuse
+from sim_env.errors import SimEnvError
 
 if TYPE_CHECKING:  # PyTorch is imported when a policy is loaded, so that --help is instant
     from marl_agents.policy import TeamPolicy
@@ -178,22 +179,21 @@ def evaluate_run(run_dir: Path, episodes: int | None = None, seed: int = 0, rand
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="marl-eval", description=__doc__.split("\n\n")[0])
+    parser = CommandParser(prog="marl-eval", description=__doc__.split("\n\n")[0])
     parser.add_argument("run", type=Path, help="a run folder written by marl-train")
-    parser.add_argument("--episodes", type=int, help="test episodes (default: the config's eval_episodes, 20)")
-    parser.add_argument("--seed", type=int, default=0, help="first test seed offset (default 0)")
+    parser.add_argument(
+        "--episodes", type=bounded_int(1), help="test episodes (default: the config's eval_episodes, 20)"
+    )
+    parser.add_argument("--seed", type=bounded_int(0), default=0, help="first test seed offset (default 0)")
     parser.add_argument("--policy-file", type=Path, help="a policy snapshot (default: the run's latest)")
     parser.add_argument("--random", action="store_true", help="evaluate the uniform random policy instead")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    if args.episodes is not None and args.episodes < 1:
-        parser.error(f"--episodes must be at least 1, got {args.episodes}")
     try:
         result = evaluate_run(args.run, args.episodes, args.seed, args.random, args.policy_file,
                               progress=not args.no_progress)  # fmt: skip
-    except (ConfigError, CheckpointError) as exc:
-        print(f"marl-eval: {exc}", file=sys.stderr)
-        return 2
+    except (ConfigError, CheckpointError, SimEnvError) as exc:
+        return refuse(parser.prog, exc)
     s = result["summary"]
     print(f"{result['experiment']} ({'random' if args.random else 'policy'}): {s['objects_mean']:.2f} +- "
           f"{s['objects_std']:.2f} objects over {s['episodes']} episodes, {s['ticks_mean']:.0f} ticks on average, "

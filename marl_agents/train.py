@@ -18,6 +18,7 @@ from pathlib import Path
 
 from marl_agents.checkpoint import CheckpointError
 from marl_agents.config import ConfigError, config_keys_help, parse_overrides, train_config
+from sim_env.cli import CommandParser, refuse
 
 INTERRUPTED = 130  # the shell's status for a command stopped by SIGINT
 
@@ -29,7 +30,7 @@ def default_run_dir(experiment: str) -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="marl-train", description=__doc__.split("\n\n")[0],
+    parser = CommandParser(prog="marl-train", description=__doc__.split("\n\n")[0],
                                      epilog=config_keys_help(),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     parser.add_argument("experiment", nargs="?", help="a paper experiment name, e.g. rescue_1-small_empty-base")
@@ -54,8 +55,7 @@ def main(argv: list[str] | None = None) -> int:
             trainer = Trainer(config, args.run_dir or default_run_dir(config.experiment),
                               progress=not args.no_progress)  # fmt: skip
     except (ConfigError, CheckpointError) as exc:
-        print(f"marl-train: {exc}", file=sys.stderr)
-        return 2
+        return refuse("marl-train", exc)
     try:
         final = trainer.train()
     except TrainingInterrupted as stop:

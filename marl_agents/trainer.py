@@ -5,7 +5,7 @@ send the action to its env worker, store the macro-transitions its previous step
 every ``train_every`` steps update every type's Q-network, count the step toward the target updates, and checkpoint
 every ``checkpoint_every`` steps.
 
-With ``overlap_updates`` (the default) an update runs in a background thread while the team goes on acting for the
+With ``overlap_updates`` an update runs in a background thread while the team goes on acting for the
 next ``train_every`` decisions; acting reads a copy of each network that is refreshed just before the next update
 starts, so actions come from weights one update older than the sequential loop's (the authors' multi-process
 trainer acts on a policy up to one round stale too). Batches are sampled in the loop's own thread at the update's
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import threading
 import time
@@ -34,7 +35,7 @@ import torch
 from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
-from marl_agents.config import ConfigError, TrainConfig, load_config, save_config
+from marl_agents.config import ConfigError, TrainConfig, from_dict, load_config, save_config
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
 from marl_agents.logs import RunLogger
@@ -106,6 +107,14 @@ def latest_policy(run_dir: Path) -> Path:
     return policies[-1]
 
 
+def remove_stale_temporaries(run_dir: Path) -> list[Path]:
+    """Delete the temporary files a killed checkpoint or policy write left (``.<name>.*.tmp``); returns them."""
+    stale = [*run_dir.glob(".*.tmp"), *(run_dir / "policies").glob(".*.tmp")]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
 @contextmanager
 def _stop_on_sigint() -> Iterator[threading.Event]:
     """An event set by the first Ctrl-C (the loop then stops between steps); a second one interrupts at once."""
@@ -134,8 +143,22 @@ class Trainer:
         self.config = config
         self.run_dir = Path(run_dir)
         self.progress = progress
+        self._tensorboard = tensorboard
         self.device = resolve_device(config.device)  # before the run folder: a refused device leaves nothing
+        fresh = not self.run_dir.exists()
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self._build(config, _resume_step)
+        except BaseException:
+            pool = getattr(self, "pool", None)
+            if pool is not None:
+                pool.close()
+            if fresh:  # a run that could not start leaves no folder behind
+                shutil.rmtree(self.run_dir, ignore_errors=True)
+            raise
+
+    def _build(self, config: TrainConfig, resume_step: int | None) -> None:
+        remove_stale_temporaries(self.run_dir)
         if config.network == "paper" and self.device.type == "cpu":
             warnings.warn("the paper network costs seconds per update on a CPU; network=fast is made for CPUs",
                           stacklevel=2)  # fmt: skip
@@ -165,7 +188,8 @@ class Trainer:
         # update_wait, checkpoint): where a training decision's time goes (nox -s bench_learner prints it).
         self.timings: dict[str, float] = defaultdict(float)
         save_config(config, self.run_dir / "config.yaml")
-        self.logger = RunLogger(self.run_dir, tensorboard=tensorboard, resume_step=_resume_step)
+        # A fresh start in a folder that a killed attempt left (no checkpoint yet) logs from step 0 again.
+        self.logger = RunLogger(self.run_dir, tensorboard=self._tensorboard, resume_step=resume_step or 0)
 
     # -- resume --------------------------------------------------------------------------------------------------
     @classmethod
@@ -174,12 +198,19 @@ class Trainer:
         run_dir = Path(run_dir)
         config = load_config(run_dir / "config.yaml")
         payload = load_checked(run_dir / "checkpoint.pt", kind="train", experiment=config.experiment)
-        saved = TrainConfig(**{**payload["config"], "env": payload["config"]["env"]})
+        try:
+            saved = from_dict(payload["config"])
+        except (ConfigError, TypeError, AttributeError) as exc:
+            raise CheckpointError(f"{run_dir}/checkpoint.pt holds no valid config: {exc}") from exc
         if saved != config:
             diff = sorted(k for k, v in config.to_dict().items() if saved.to_dict()[k] != v)
             raise CheckpointError(f"{run_dir}/config.yaml differs from its checkpoint in {', '.join(diff)}")
         trainer = cls(config, run_dir, _resume_step=int(payload["step"]), **kwargs)
-        trainer._load(payload)
+        try:
+            trainer._load(payload)
+        except BaseException:
+            trainer.close()
+            raise
         return trainer
 
     # -- the loop ------------------------------------------------------------------------------------------------

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 
 import sim_env
+from sim_env.cli import CommandParser, bounded_int, refuse
+from sim_env.errors import SimEnvError
 from sim_env.rendering import observation_image
 
 
@@ -67,20 +69,27 @@ def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, fr
     return frames, stats, picture
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv: list[str] | None = None) -> int:
+    parser = CommandParser(
+        prog="sim-env-demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--team", default="lifting_4", help="robot team, e.g. lifting_4 or lifting_2_throwing_2")
     parser.add_argument("--intention", default="ramp", choices=sim_env.INTENTIONS, help="intention map encoding")
     parser.add_argument("--layout", default="small_empty", choices=sim_env.LAYOUTS.names())
     parser.add_argument("--task", default=None, choices=sim_env.TASKS, help="default: rescue for rescue teams")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-steps", type=int, default=200, help="decision events before the episode is cut")
-    parser.add_argument("--frame-every", type=int, default=1, help="keep one frame every N decisions")
+    parser.add_argument("--seed", type=bounded_int(0), default=0)
+    parser.add_argument(
+        "--max-steps", type=bounded_int(1), default=200, help="decision events before the episode is cut"
+    )
+    parser.add_argument("--frame-every", type=bounded_int(1), default=1, help="keep one frame every N decisions")
     parser.add_argument("--output", type=Path, default=Path("outputs/demo"))
     args = parser.parse_args(argv)
     task = args.task or ("rescue" if args.team.startswith("rescue") else "foraging")
-    frames, stats, picture = run_episode(args.team, args.layout, task, args.seed, args.max_steps, args.frame_every,
-                                         args.intention)  # fmt: skip
+    try:
+        frames, stats, picture = run_episode(args.team, args.layout, task, args.seed, args.max_steps,
+                                             args.frame_every, args.intention)  # fmt: skip
+    except SimEnvError as exc:
+        return refuse(parser.prog, exc)
     args.output.mkdir(parents=True, exist_ok=True)
     gif = args.output / "episode.gif"
     try:
@@ -96,7 +105,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{key:<{width}}  {value}")
     extra = f", {args.output / 'observation.png'}" if picture is not None else ""
     print(f"wrote {gif} ({len(frames)} frames){extra} and {args.output / 'stats.json'}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
