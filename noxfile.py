@@ -81,7 +81,8 @@ def paper(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def tables(session: nox.Session) -> None:
-    """The paper's tables and curves from benchmarks/results/paper (nox -s tables -- --fixed-cutoff 20000)."""
+    """The paper's tables and curves from benchmarks/results/paper (nox -s tables -- --fixed-cutoff TICKS to override
+    each table's fixed tick)."""
     _install_with_torch(session, ".[agents]")
     session.run("python", "-m", "benchmarks.tables", *session.posargs)
 

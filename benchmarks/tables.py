@@ -1,32 +1,58 @@
 """The paper's Tables I, II and III from whatever results exist, with the paper's protocol (reference §9.2).
 
-    python -m benchmarks.tables [--results benchmarks/results/paper] [--fixed-cutoff 20000] [--output DIR]
+    python -m benchmarks.tables [--results benchmarks/results/paper] [--fixed-cutoff TICKS] [--output DIR]
 
 Per run: each test episode's objects-versus-ticks curve on a 100-tick grid (interpolated, floored), edge-padded to
-the longest and averaged over the run's episodes. Per experiment: the mean of its runs' curves. The cutoff of a
-(team, layout) is the earliest tick at which the fastest method evaluated there has essentially finished (its mean
-curve first exceeds its final value minus 0.5), taken over every experiment of that team and layout present. A cell
-is mean +- population std over runs of each run's curve at the cutoff. Cells without results are marked "-", and
-the paper's published value stands beside ours. ``--fixed-cutoff`` also reports every cell at a fixed tick, which
-stays comparable when methods are added (the paper's cutoff moves with the set of methods).
+the longest and averaged over the run's episodes. Per experiment: the mean of its runs' curves.
+
+The cutoff of a (team, layout) is the paper's: the earliest tick at which the fastest method evaluated there has
+essentially finished (its mean curve first exceeds its final value minus 0.5), taken over every experiment of that
+team and layout present. A cell is mean +- population std over runs of each run's curve at the cutoff, with the
+paper's published value beside it; cells without results are marked "-".
+
+Because that cutoff moves with the set of methods present (adding a faster method moves it earlier for every
+method), each table also reports every cell at a fixed simulated tick, which stays comparable as results are added:
+20000 ticks for the foraging tables (I and III) and 1000 ticks for rescue (Table II; the first full-budget rescue
+runs finished ``small_empty`` in about 900 to 1000 ticks). ``--fixed-cutoff TICKS`` sets that tick for every table.
+
+Each row that has both an ``ours`` and a ``base`` experiment with results gets two two-sided tests of ours against
+base on the per-run values at the cutoff (the values each cell's mean and std are over): Welch's t-test (unequal
+variances) and the Mann-Whitney U rank test (scipy's "auto" method: exact without ties when either side has at most
+8 runs, else the normal approximation with tie and continuity corrections). A p-value is "n/a" where its test is not
+defined: fewer than 2 runs on a side, for Welch both samples constant, for the rank test every value the same.
+
+The curves (``curves_<team>_<layout>.png``) show every run of every method of a row as a thin line and each method's
+mean as a thick one, with the cutoff and the fixed tick as vertical lines.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import warnings
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy import stats
 
 from benchmarks.paper_values import TABLES
 from marl_agents.evaluate import TICK_GRID, mean_curve
+from sim_env.cli import CommandParser
+
+if TYPE_CHECKING:  # matplotlib is imported only when plotting
+    from matplotlib.figure import Figure
 
 DEFAULT_RESULTS = Path("benchmarks/results/paper")
 MISSING = "-"
+NOT_APPLICABLE = "n/a"
+# The fixed tick per table: foraging (Tables I and III) at the 20000 ticks the reproduction notes have used; rescue
+# (Table II) at 1000 ticks, about where the first full-budget rescue_4-small_empty runs had finished (900 to 1000).
+FIXED_TICKS = {"I": 20000, "II": 1000, "III": 20000}
 
 
 def split_name(experiment: str) -> tuple[str, str, str]:
@@ -71,6 +97,20 @@ def cutoffs(results: Mapping[str, Sequence[Mapping]]) -> dict[tuple[str, str], i
     return out
 
 
+def fixed_tick(name: str, override: int | None = None) -> int:
+    """The fixed tick of table ``name``: ``override`` when given, else the table's default (``FIXED_TICKS``)."""
+    return FIXED_TICKS[name] if override is None else override
+
+
+def row_fixed_ticks(override: int | None = None) -> dict[tuple[str, str], tuple[int, ...]]:
+    """Per (team, layout) of any table: the distinct fixed ticks of the tables it is a row of."""
+    out: dict[tuple[str, str], set[int]] = defaultdict(set)
+    for name, spec in TABLES.items():
+        for row in spec["cells"]:
+            out[row].add(fixed_tick(name, override))
+    return {row: tuple(sorted(ticks)) for row, ticks in out.items()}
+
+
 @dataclass(frozen=True)
 class CellValue:
     mean: float
@@ -81,34 +121,94 @@ class CellValue:
         return f"{self.mean:.2f} +- {self.std:.2f} ({self.runs})"
 
 
+def values_at(runs: Sequence[Mapping], index: int) -> np.ndarray:
+    """Each run's curve at grid index ``index`` (a run that ended earlier holds its final value: edge-padded)."""
+    return _pad([run_curve(r) for r in runs], index + 1)[:, index]
+
+
 def cell_at(runs: Sequence[Mapping], index: int) -> CellValue:
     """Mean +- population std over runs of each run's curve at grid index ``index`` (runs edge-padded)."""
-    values = _pad([run_curve(r) for r in runs], index + 1)[:, index]
+    values = values_at(runs, index)
     return CellValue(float(values.mean()), float(values.std()), len(values))
 
 
+@dataclass(frozen=True)
+class Significance:
+    """Two-sided tests of ours against base; a p-value is None where its test is not defined for the samples."""
+
+    n_ours: int
+    n_base: int
+    welch_p: float | None
+    rank_p: float | None
+
+
+def _finite(p: float) -> float | None:
+    return float(p) if math.isfinite(p) else None
+
+
+def significance(ours: Sequence[float], base: Sequence[float]) -> Significance:
+    """Welch's t-test and the Mann-Whitney U test (both two-sided) of the per-run values ``ours`` against ``base``.
+
+    Not defined (None): both tests with fewer than 2 values on a side; Welch's when both samples are constant (its
+    standard error is 0); the rank test's when every value of both samples is the same (no ranks to compare).
+    """
+    a, b = np.asarray(ours, dtype=float), np.asarray(base, dtype=float)
+    if len(a) < 2 or len(b) < 2:
+        return Significance(len(a), len(b), None, None)
+    welch = rank = None
+    with warnings.catch_warnings():
+        # scipy warns of "catastrophic cancellation" whenever one sample is constant, even where the p-value is
+        # well defined (the other sample has spread); the undefined cases are excluded by the checks below.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        if np.ptp(a) > 0 or np.ptp(b) > 0:
+            welch = _finite(stats.ttest_ind(a, b, equal_var=False).pvalue)
+        if np.ptp(np.concatenate([a, b])) > 0:
+            rank = _finite(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+    return Significance(len(a), len(b), welch, rank)
+
+
+def p_text(p: float | None) -> str:
+    """A p-value for the table: three decimals, scientific below 0.001, ``NOT_APPLICABLE`` for None."""
+    if p is None:
+        return NOT_APPLICABLE
+    return f"{p:.3f}" if p >= 1e-3 else f"{p:.1e}"
+
+
 def build_table(name: str, results: Mapping[str, Sequence[Mapping]], fixed_cutoff: int | None = None) -> dict:
-    """One paper table: rows of (team, layout), per variant our cell, the paper's, and the cutoff used."""
+    """One paper table: rows of (team, layout), per variant our cell at the cutoff and at the fixed tick, the paper's,
+    the cutoff used, and the test of ours against base. ``fixed_cutoff`` (ticks) defaults to ``FIXED_TICKS[name]``.
+    """
     spec = TABLES[name]
+    fixed = fixed_tick(name, fixed_cutoff)
     cut = cutoffs(results)
     rows = []
     for (team, layout), published in spec["cells"].items():
         index = cut.get((team, layout))
         row = {"team": team, "layout": layout, "cutoff_ticks": None if index is None else index * TICK_GRID,
-               "cells": {}}  # fmt: skip
+               "cells": {}, "significance": None}  # fmt: skip
         for variant in spec["variants"]:
             runs = results.get(f"{team}-{layout}-{variant}", [])
             ours = cell_at(runs, index) if runs and index is not None else None
-            fixed = cell_at(runs, fixed_cutoff // TICK_GRID) if runs and fixed_cutoff is not None else None
-            row["cells"][variant] = {"ours": ours, "fixed": fixed, "paper": published[variant]}
+            at_fixed = cell_at(runs, fixed // TICK_GRID) if runs else None
+            row["cells"][variant] = {"ours": ours, "fixed": at_fixed, "paper": published[variant]}
+        ours_runs, base_runs = (results.get(f"{team}-{layout}-{v}", []) for v in ("ours", "base"))
+        if "base" in spec["variants"] and ours_runs and base_runs and index is not None:
+            row["significance"] = significance(values_at(ours_runs, index), values_at(base_runs, index))
         rows.append(row)
-    return {"name": name, "title": spec["title"], "variants": spec["variants"], "rows": rows,
-            "fixed_cutoff": fixed_cutoff}  # fmt: skip
+    return {"name": name, "title": spec["title"], "variants": spec["variants"], "rows": rows, "fixed_cutoff": fixed}
+
+
+def _significance_cells(test: Significance | None) -> list[str]:
+    if test is None:
+        return [MISSING] * 3
+    return [f"{test.n_ours}, {test.n_base}", p_text(test.welch_p), p_text(test.rank_p)]
 
 
 def to_markdown(table: dict) -> str:
-    variants = table["variants"]
-    head = ["team", "layout", "cutoff (ticks)", *[f"{v}: ours \\| paper" for v in variants]]
+    """The table as markdown: cells at the cutoff beside the paper's, the tests, then the cells at the fixed tick."""
+    variants, fixed = table["variants"], table["fixed_cutoff"]
+    head = ["team", "layout", "cutoff (ticks)", *[f"{v}: ours \\| paper" for v in variants],
+            "runs (ours, base)", "Welch p", "rank p", *[f"{v}: at {fixed} ticks" for v in variants]]  # fmt: skip
     lines = [f"## {table['title']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in table["rows"]:
         cells = []
@@ -116,59 +216,107 @@ def to_markdown(table: dict) -> str:
             c = row["cells"][v]
             ours = c["ours"].text() if c["ours"] is not None else MISSING
             cells.append(f"{ours} \\| {c['paper'][0]:.2f} +- {c['paper'][1]:.2f}")
+        at_fixed = [row["cells"][v]["fixed"].text() if row["cells"][v]["fixed"] else MISSING for v in variants]
         cutoff = MISSING if row["cutoff_ticks"] is None else str(row["cutoff_ticks"])
-        lines.append("| " + " | ".join([row["team"], row["layout"], cutoff, *cells]) + " |")
-    if table["fixed_cutoff"] is not None:
-        lines += ["", f"At a fixed cutoff of {table['fixed_cutoff']} ticks (ours only):", "",
-                  "| team | layout | " + " | ".join(variants) + " |", "|" + "---|" * (2 + len(variants))]  # fmt: skip
-        for row in table["rows"]:
-            values = [row["cells"][v]["fixed"].text() if row["cells"][v]["fixed"] else MISSING for v in variants]
-            lines.append("| " + " | ".join([row["team"], row["layout"], *values]) + " |")
-    lines += ["", "Cells: objects at the cutoff, mean +- population std over training runs (runs in brackets); "
-              f"'{MISSING}': no results."]  # fmt: skip
+        line = [row["team"], row["layout"], cutoff, *cells, *_significance_cells(row["significance"]), *at_fixed]
+        lines.append("| " + " | ".join(line) + " |")
+    lines += ["", "Cells: objects gathered, mean +- population std over training runs (runs in brackets), at the "
+              f"cutoff (the paper's rule) and at the fixed tick of {fixed} ticks; '{MISSING}': no results. "
+              "Welch p and rank p: two-sided Welch's t-test and Mann-Whitney U test of ours against base on the "
+              f"per-run values at the cutoff; '{NOT_APPLICABLE}': the test is not defined (fewer than 2 runs on a "
+              "side; Welch: both samples constant; rank: all values equal)."]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
-def plot_curves(results: Mapping[str, Sequence[Mapping]], output: Path) -> list[Path]:
-    """Objects versus ticks per (team, layout): mean +- std over runs per experiment, the cutoff in red."""
-    import matplotlib
+# Variants in a fixed order, so that a method has the same colour in every plot.
+_VARIANT_ORDER = tuple(dict.fromkeys(v for spec in TABLES.values() for v in spec["variants"]))
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def _variant_key(variant: str) -> tuple[int, str]:
+    return (_VARIANT_ORDER.index(variant) if variant in _VARIANT_ORDER else len(_VARIANT_ORDER), variant)
+
+
+def curve_figure(team: str, layout: str, runs_by_variant: Mapping[str, Sequence[Mapping]], cutoff_ticks: int,
+                 fixed_ticks: Sequence[int] = ()) -> Figure:  # fmt: skip
+    """Objects versus ticks of one (team, layout): every run as a thin line (gid "run"), each method's mean as a thick
+    one (gid "mean"), the cutoff (gid "cutoff") and each fixed tick (gid "fixed") as vertical lines.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    fig = Figure(figsize=(7, 4.5))
+    FigureCanvasAgg(fig)  # a figure of its own on the Agg canvas: no pyplot state, nothing to close
+    ax = fig.subplots()
+    curves = {v: [run_curve(r) for r in runs] for v, runs in runs_by_variant.items() if runs}
+    # Every curve edge-padded (a finished run holds its count) to the longest and past both marked ticks, so that
+    # each line can be read at the cutoff and at the fixed tick.
+    marked = [t // TICK_GRID + 1 for t in (cutoff_ticks, *fixed_ticks)]
+    length = max([len(c) for runs in curves.values() for c in runs] + marked)
+    x = np.arange(length) * TICK_GRID
+    for variant in sorted(curves, key=_variant_key):
+        colour = f"C{_variant_key(variant)[0] % 10}"
+        stacked = _pad(curves[variant], length)
+        for curve in stacked:
+            ax.plot(x, curve, color=colour, lw=0.8, alpha=0.45, gid="run")
+        ax.plot(x, stacked.mean(axis=0), color=colour, lw=2.4, gid="mean",
+                label=f"{variant}: mean of {len(stacked)} run{'s' * (len(stacked) != 1)}")  # fmt: skip
+    ax.axvline(cutoff_ticks, color="red", ls="--", lw=1.2, gid="cutoff", label=f"cutoff: {cutoff_ticks} ticks")
+    for tick in fixed_ticks:
+        ax.axvline(tick, color="black", ls=":", lw=1.2, gid="fixed", label=f"fixed tick: {tick} ticks")
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], color="gray", lw=0.8, alpha=0.6))  # a key for the thin lines, drawn nowhere
+    labels.append("thin lines: one run (seed) each")
+    ax.legend(handles, labels, fontsize=8)
+    ax.set_xlabel("simulated ticks (1/240 s)")
+    ax.set_ylabel("objects gathered (mean over test episodes)")
+    ax.set_title(f"{team} in {layout}")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_curves(results: Mapping[str, Sequence[Mapping]], output: Path,
+                fixed_ticks: Mapping[tuple[str, str], Sequence[int]] | None = None) -> list[Path]:  # fmt: skip
+    """``curves_<team>_<layout>.png`` per (team, layout) with results (see ``curve_figure``); ``fixed_ticks`` per
+    (team, layout) defaults to the fixed ticks of the tables it is a row of. Returns the files written.
+    """
+    fixed_ticks = row_fixed_ticks() if fixed_ticks is None else fixed_ticks
     cut = cutoffs(results)
-    groups: dict[tuple[str, str], list[str]] = defaultdict(list)
+    groups: dict[tuple[str, str], dict[str, Sequence[Mapping]]] = defaultdict(dict)
     for experiment in sorted(results):
-        team, layout, _ = split_name(experiment)
-        groups[(team, layout)].append(experiment)
+        team, layout, variant = split_name(experiment)
+        groups[(team, layout)][variant] = results[experiment]
     paths = []
-    for (team, layout), experiments in groups.items():
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for experiment in experiments:
-            curves = [run_curve(r) for r in results[experiment]]
-            stacked = _pad(curves, max(len(c) for c in curves))
-            x = np.arange(stacked.shape[1]) * TICK_GRID
-            mean, std = stacked.mean(0), stacked.std(0)
-            ax.plot(x, mean, label=f"{split_name(experiment)[2]} ({len(curves)} runs)")
-            ax.fill_between(x, mean - std, mean + std, alpha=0.2)
-        ax.axvline(cut[(team, layout)] * TICK_GRID, color="red", lw=1)
-        ax.set_xlabel("simulated ticks (1/240 s)")
-        ax.set_ylabel("objects gathered")
-        ax.set_title(f"{team} in {layout}")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = output / f"curves_{team}_{layout}.png"
+    for (team, layout), runs_by_variant in groups.items():
+        fig = curve_figure(team, layout, runs_by_variant, cut[(team, layout)] * TICK_GRID,
+                           fixed_ticks.get((team, layout), ()))  # fmt: skip
+        path = Path(output) / f"curves_{team}_{layout}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         paths.append(path)
     return paths
 
 
+def grid_tick(text: str) -> int:
+    """An argparse ``type``: a non-negative tick on the 100-tick grid (a cell is read off the grid, not between)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0 or value % TICK_GRID:
+        raise argparse.ArgumentTypeError(f"{value} is not a non-negative multiple of {TICK_GRID} ticks")
+    return value
+
+
+grid_tick.__name__ = "tick"  # argparse names the type in its message
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.tables", description=__doc__.split("\n\n")[0])
+    parser = CommandParser(prog="python -m benchmarks.tables", description=__doc__.split("\n\n")[0])
     parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="folder of <experiment>/seed_*.json")
-    parser.add_argument("--fixed-cutoff", type=int, help="also report every cell at this simulated tick")
+    defaults = ", ".join(f"{ticks} for Table {name}" for name, ticks in FIXED_TICKS.items())
+    parser.add_argument("--fixed-cutoff", type=grid_tick, metavar="TICKS",
+                        help=f"the tick of the fixed-tick columns of every table (default: {defaults})")  # fmt: skip
     parser.add_argument("--output", type=Path, help="where tables.md and the curves go (default: --results)")
     parser.add_argument("--tables", nargs="+", default=list(TABLES), choices=list(TABLES))
     args = parser.parse_args(argv)
@@ -179,7 +327,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in args.tables:
         text.append(to_markdown(build_table(name, results, args.fixed_cutoff)))
     (output / "tables.md").write_text("\n".join(text))
-    plots = plot_curves(results, output) if results else []
+    plots = plot_curves(results, output, row_fixed_ticks(args.fixed_cutoff)) if results else []
     print("\n".join(text))
     print(f"wrote {output / 'tables.md'} and {len(plots)} curve plot(s)")
     return 0

@@ -1,8 +1,12 @@
-"""The paper-table builder on fixture results: the cutoff rule and mean +- std checked by hand."""
+"""The paper-table builder on fixture results: the cutoff rule, mean +- std, the fixed-tick column, the tests of ours
+against base and the curves, checked by hand."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+import warnings
 
 import pytest
 
@@ -14,19 +18,22 @@ def _run(experiment: str, seed: int, ticks: list[int], objects: list[int]) -> di
     return {"experiment": experiment, "seed": seed, "evaluation": {"episodes": [episode]}}
 
 
+def _write(root, runs: list[dict]):
+    for run in runs:
+        folder = root / run["experiment"]
+        folder.mkdir(exist_ok=True)
+        (folder / f"seed_{run['seed']}.json").write_text(json.dumps(run))
+    return root
+
+
 @pytest.fixture
 def results(tmp_path):
-    runs = [
+    return _write(tmp_path, [
         _run("rescue_4-small_empty-ours", 0, [0, 1000, 2000], [0, 5, 10]),
         _run("rescue_4-small_empty-ours", 1, [0, 1000, 3000], [0, 4, 10]),
         _run("rescue_4-small_empty-base", 0, [0, 5000], [0, 8]),
         _run("rescue_4-small_empty-base", 1, [0, 3000], [0, 6]),
-    ]
-    for run in runs:
-        folder = tmp_path / run["experiment"]
-        folder.mkdir(exist_ok=True)
-        (folder / f"seed_{run['seed']}.json").write_text(json.dumps(run))
-    return tmp_path
+    ])  # fmt: skip
 
 
 def test_cutoff_is_when_the_fastest_method_has_finished(results):
@@ -58,6 +65,107 @@ def test_command_writes_tables_and_curves(results, capsys):
     assert tables.main(["--results", str(results), "--tables", "II"]) == 0
     assert "Table II" in (results / "tables.md").read_text()
     assert (results / "curves_rescue_4_small_empty.png").stat().st_size > 1000
+
+
+def test_the_fixed_tick_column_defaults_per_table_and_the_option_overrides_it(results, capsys):
+    assert tables.FIXED_TICKS == {"I": 20000, "II": 1000, "III": 20000}
+    text = tables.to_markdown(tables.build_table("II", tables.load_results(results)))
+    header = text.splitlines()[2]
+    assert header.endswith("| ours: at 1000 ticks | base: at 1000 ticks |")
+    # At tick 1000: ours 5 and 4; base floor(8 * 1000 / 5000) = 1 and floor(6 * 1000 / 3000) = 2.
+    row = next(line for line in text.splitlines() if line.startswith("| rescue_4 | small_empty |"))
+    assert row.endswith("| 4.50 +- 0.50 (2) | 1.50 +- 0.50 (2) |")
+    assert row.startswith("| rescue_4 | small_empty | 3000 | 10.00 +- 0.00 (2) \\| 9.56 +- 0.28 |")
+    assert "| rescue_4 | large_empty | - | - \\| 19.52 +- 0.21 | - \\| 18.49 +- 0.72 | - | - | - | - | - |" in text
+    assert tables.main(["--results", str(results), "--tables", "II", "I", "--fixed-cutoff", "2000"]) == 0
+    written = (results / "tables.md").read_text()
+    assert "| ours: at 2000 ticks | base: at 2000 ticks |" in written and "at 20000 ticks" not in written
+    assert "| 8.50 +- 1.50 (2) | 3.50 +- 0.50 (2) |" in written
+    with pytest.raises(SystemExit) as refused:  # off the 100-tick grid: a cell would silently be read at 2000
+        tables.main(["--results", str(results), "--fixed-cutoff", "2050"])
+    assert refused.value.code == 2 and "multiple of 100" in capsys.readouterr().err
+    assert tables.row_fixed_ticks()[("lifting_4", "small_empty")] == (20000,)  # a row of Tables I and III
+    assert tables.row_fixed_ticks(3000)[("rescue_4", "large_empty")] == (3000,)
+
+
+def test_ours_against_base_on_the_per_run_values_at_the_cutoff(results):
+    row = tables.build_table("II", tables.load_results(results))["rows"][0]
+    # At the 3000-tick cutoff: ours 10 and 10, base 4 and 6. Welch: t = 5 / sqrt(0 / 2 + 2 / 2) = 5 with
+    # (2 / 2) ** 2 / ((2 / 2) ** 2 / 1) = 1 degree of freedom (a Cauchy law), so p = 1 - 2 atan(5) / pi. Rank test
+    # (the tie makes it the normal approximation): U = 4, mean 2, variance 4 / 12 * (5 - 6 / 12) = 1.5, continuity
+    # correction 0.5, so z = 1.5 / sqrt(1.5) and p = erfc(z / sqrt(2)).
+    test = row["significance"]
+    assert (test.n_ours, test.n_base) == (2, 2)
+    assert test.welch_p == pytest.approx(1 - 2 * math.atan(5) / math.pi)
+    assert test.rank_p == pytest.approx(math.erfc(math.sqrt(1.5) / math.sqrt(2)))
+    line = next(line for line in tables.to_markdown(tables.build_table("II", tables.load_results(results)))
+                .splitlines() if line.startswith("| rescue_4 | small_empty |"))  # fmt: skip
+    assert "| 2, 2 | 0.126 | 0.221 |" in line
+    assert tables.build_table("II", {})["rows"][0]["significance"] is None
+
+
+def test_rows_without_a_test_say_why_and_never_print_nan(tmp_path):
+    loaded = tables.load_results(_write(tmp_path, [
+        _run("rescue_4-small_empty-ours", 0, [0, 1000], [0, 10]),
+        _run("rescue_4-small_empty-base", 0, [0, 1000], [0, 9]),
+        _run("rescue_4-small_empty-base", 1, [0, 1000], [0, 8]),
+        _run("rescue_4-large_empty-ours", 0, [0, 1000], [0, 20]),
+    ]))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        text = tables.to_markdown(tables.build_table("II", loaded))
+    small, large = (line for line in text.splitlines() if line.startswith("| rescue_4 |"))
+    assert "| 1, 2 | n/a | n/a |" in small  # one run of ours: no test
+    assert "| - | - | - |" in large  # no base results: nothing to test against
+    assert "nan" not in text and "'n/a': the test is not defined" in text
+
+
+def test_significance_of_clearly_different_samples():
+    test = tables.significance([1.0, 2.0, 3.0, 4.0, 5.0], [11.0, 12.0, 13.0, 14.0, 15.0])
+    assert (test.n_ours, test.n_base) == (5, 5)
+    assert test.welch_p < 0.05 and test.rank_p < 0.05
+    assert test.rank_p == pytest.approx(2 / math.comb(10, 5))  # exact: the most extreme of C(10, 5) rankings, x2
+    assert tables.significance([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]) == tables.Significance(3, 3, 1.0, 1.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        test.welch_p = 0.5
+
+
+def test_significance_is_not_applicable_where_the_tests_are_not_defined():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # scipy warns (RuntimeWarning) on constant samples: none may get out
+        assert tables.significance([10.0] * 3, [10.0] * 3) == tables.Significance(3, 3, None, None)
+        assert tables.significance([9.65] * 4, [9.65] * 2) == tables.Significance(4, 2, None, None)
+        assert tables.significance([10.0], [1.0, 2.0, 3.0]) == tables.Significance(1, 3, None, None)
+        assert tables.significance([], []) == tables.Significance(0, 0, None, None)
+        # Both constant but different: Welch's standard error is 0 (not defined), the ranks still differ: U = 9,
+        # mean 4.5, variance 9 / 12 * (7 - 48 / 30) = 4.05, continuity correction 0.5.
+        apart = tables.significance([10.0] * 3, [8.0] * 3)
+        assert apart.welch_p is None
+        assert apart.rank_p == pytest.approx(math.erfc(4 / math.sqrt(4.05) / math.sqrt(2)))
+        # One constant sample: both tests are defined (scipy warns of precision loss all the same).
+        one = tables.significance([10.0, 10.0], [8.0, 9.0])
+        assert one.welch_p is not None and one.rank_p is not None
+    assert [tables.p_text(p) for p in (None, 0.12345, 0.001, 0.00012)] == ["n/a", "0.123", "0.001", "1.2e-04"]
+
+
+def test_curves_draw_every_run_thin_and_each_mean_thick(results):
+    loaded = tables.load_results(results)
+    runs = {"ours": loaded["rescue_4-small_empty-ours"], "base": loaded["rescue_4-small_empty-base"]}
+    fig = tables.curve_figure("rescue_4", "small_empty", runs, 3000, (1000,))
+    (ax,) = fig.axes
+    by_gid = {gid: [line for line in ax.lines if line.get_gid() == gid] for gid in ("run", "mean", "cutoff", "fixed")}
+    assert [len(lines) for lines in by_gid.values()] == [4, 2, 1, 1]
+    assert all(line.get_linewidth() < mean.get_linewidth() for line in by_gid["run"] for mean in by_gid["mean"])
+    assert by_gid["cutoff"][0].get_xdata()[0] == 3000 and by_gid["fixed"][0].get_xdata()[0] == 1000
+    ours_mean = next(line for line in by_gid["mean"] if line.get_label().startswith("ours"))
+    assert ours_mean.get_ydata()[10] == 4.5 and ours_mean.get_xdata()[10] == 1000  # (5 + 4) / 2 at tick 1000
+    assert len(ours_mean.get_xdata()) == 51  # padded to base's 5000 ticks: each run holds its final count
+    labels = [text.get_text() for text in ax.get_legend().get_texts()]
+    assert labels == ["ours: mean of 2 runs", "base: mean of 2 runs", "cutoff: 3000 ticks", "fixed tick: 1000 ticks",
+                      "thin lines: one run (seed) each"]  # fmt: skip
+    assert ax.get_xlabel() == "simulated ticks (1/240 s)" and ax.get_ylabel().startswith("objects gathered")
+    paths = tables.plot_curves(loaded, results)
+    assert paths == [results / "curves_rescue_4_small_empty.png"] and paths[0].stat().st_size > 1000
 
 
 def test_paper_suite_presets_and_one_resumable_run(tmp_path):
