@@ -109,6 +109,11 @@ class TrainConfig:
     """Env keywords on top of the experiment's (env.<name>=value on the command line)."""
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # types first (a TrainConfig built directly skips from_dict's parsing)
+            if f.name != "experiment":
+                object.__setattr__(self, f.name, _coerce(f.name, getattr(self, f.name)))
+        if not isinstance(self.experiment, str):
+            raise ConfigError(f"experiment must be a paper experiment name (a string), got {self.experiment!r}")
         object.__setattr__(self, "env", types.MappingProxyType(dict(self.env)))
         from marl_agents.networks import NETWORKS
         from sim_env import SimEnvError, env_config, experiment_settings  # here, not at import: --help stays instant
@@ -238,7 +243,7 @@ def from_dict(values: Mapping[str, Any]) -> TrainConfig:
         raise ConfigError(f"unknown config key(s) {', '.join(map(str, unknown))}{hints}; valid: {', '.join(_FIELDS)}")
     if "experiment" not in values:
         raise ConfigError("the config needs an 'experiment' (a paper experiment name)")
-    return TrainConfig(**{k: _coerce(k, v) if k != "experiment" else v for k, v in values.items()})
+    return TrainConfig(**values)
 
 
 def train_config(experiment: str, **overrides: Any) -> TrainConfig:

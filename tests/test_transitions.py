@@ -137,6 +137,27 @@ def test_numbers_must_be_finite(key, value):
         train_config("rescue_1-small_empty-base", **parse_overrides([f"{key}={value}"]))
 
 
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"lr": "0.1"}, "lr must be a number, got '0.1'"),
+        ({"batch_size": 3.0}, "batch_size must be an integer, got 3.0"),
+        ({"amp": "yes"}, "amp must be true or false"),
+        ({"env": [1]}, "env must be a mapping"),
+        ({"experiment": 3}, "experiment must be a paper experiment name"),
+        ({"momentum": -0.1}, "momentum must be >= 0"),
+        ({"weight_decay": -1e-4}, "weight_decay must be >= 0"),
+        ({"seed": 2**32}, "seed must be an integer in 0..4294967295"),
+        ({"env": {"bogus": 1}}, r"env override \(env.bogus=1\): unknown keyword argument 'bogus'"),
+    ],
+)
+def test_a_config_built_directly_is_checked_as_a_parsed_one(overrides, message):
+    from marl_agents.config import TrainConfig
+
+    with pytest.raises(ConfigError, match=message):
+        TrainConfig(**{"experiment": "rescue_1-small_empty-base", **overrides})
+
+
 def test_the_warm_up_follows_an_overridden_budget():
     assert train_config("lifting_4-small_empty-ours", total_decisions=2000).warmup_decisions == 50  # 1/40
     assert train_config("rescue_1-small_empty-base", total_decisions=900).warmup_decisions == 22
