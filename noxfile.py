@@ -5,6 +5,7 @@
     nox -s slow
     nox -s bench_env -- --seconds 3       # arguments after -- go to python -m benchmarks.bench_env
     nox -s bench_learner                  # learner updates/s, replay memory, training decisions/s
+    nox -s behaviour                      # the env's seeded behaviour against the recorded hashes (-- --write)
 
 Environments are reused when they exist (``reuse_existing_virtualenvs`` below); ``nox -r`` (``--reuse-existing``)
 asks for it explicitly and ``nox --no-reuse-existing-virtualenvs`` rebuilds them. Sessions that need torch install
@@ -56,6 +57,13 @@ def bench_env(session: nox.Session) -> None:
     """Simulator throughput against the reference (benchmarks/results/bench_env.json)."""
     session.install("-e", ".")
     session.run("python", "-m", "benchmarks.bench_env", *(session.posargs or ["--seconds", "20"]))
+
+
+@nox.session(python=PYTHON)
+def behaviour(session: nox.Session) -> None:
+    """Seeded episodes of every layout, camera and robot type hashed against benchmarks/results/behaviour_hashes.json."""
+    session.install("-e", ".")
+    session.run("python", "-m", "benchmarks.behaviour_hashes", *session.posargs)
 
 
 @nox.session(python=PYTHON)

@@ -1,0 +1,155 @@
+"""Behaviour fingerprints of the env: SHA-256 hashes of seeded episodes, to prove a refactoring changed nothing.
+
+Each scenario runs seeded uniformly random actions of the ready agent for a fixed number of env steps (resetting
+with the next seed when an episode ends) and hashes, step by step, every observation's bytes, every reward, every
+info (keys, numbers, arrays) and the env's tick and decision counters. The scenarios cover every layout, both cameras,
+ground-truth observations, every robot type and both tasks, and the paper's observation variants.
+
+    python -m benchmarks.behaviour_hashes                 # compare with the committed hashes (exit 1 on a mismatch)
+    python -m benchmarks.behaviour_hashes --write         # record the current behaviour as the expected one
+    python -m benchmarks.behaviour_hashes --scenarios NAME ... --steps N
+
+A change that alters behaviour on purpose must say so in its commit and record the new hashes with ``--write``;
+``tests/test_behaviour_hashes.py`` checks a subset on every test run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import sim_env
+from sim_env.cli import CommandParser, bounded_int
+
+EXPECTED = Path(__file__).parent / "results" / "behaviour_hashes.json"
+DEFAULT_STEPS = 300
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One seeded env configuration (``parallel_env`` keywords) to fingerprint."""
+
+    name: str
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+
+def _scenario(name: str, team: str, layout: str, **extra: Any) -> Scenario:
+    return Scenario(name, {"team": team, "layout": layout, **extra})
+
+
+def _scenarios() -> dict[str, Scenario]:
+    out = [_scenario(f"lifting_2_pushing_2-{layout}-ramp", "lifting_2_pushing_2", layout, intention="ramp")
+           for layout in sim_env.LAYOUTS.names()]  # fmt: skip
+    out += [
+        _scenario("lifting_2_throwing_2-large_empty-ramp", "lifting_2_throwing_2", "large_empty", intention="ramp"),
+        _scenario("rescue_4-large_empty-ramp", "rescue_4", "large_empty", task="rescue", intention="ramp"),
+        _scenario("lifting_4-small_divider-render", "lifting_4", "small_divider", intention="ramp", camera="render"),
+        _scenario("pushing_4-small_empty-ground_truth", "pushing_4", "small_empty", partial_observations=False),
+        _scenario("lifting_1-small_empty-base", "lifting_1", "small_empty"),
+    ]
+    out += [Scenario(f"lifting_4-large_doors-{variant}", {"experiment": f"lifting_4-large_doors-{variant}"})
+            for variant in ("spatial", "nonspatial", "history", "predicted", "binary", "line", "circle")]  # fmt: skip
+    return {s.name: s for s in out}
+
+
+SCENARIOS = _scenarios()
+
+
+def _feed(h: Any, value: Any) -> None:
+    """Hash a value canonically (dict keys sorted; arrays by dtype, shape and bytes; NaNs as bits, so equal)."""
+    if isinstance(value, np.ndarray):
+        array = np.ascontiguousarray(value)
+        h.update(f"A{array.dtype.str}{array.shape};".encode())
+        h.update(array.tobytes())
+    elif isinstance(value, Mapping):
+        h.update(f"D{len(value)};".encode())
+        for key in sorted(value, key=str):
+            _feed(h, str(key))
+            _feed(h, value[key])
+    elif isinstance(value, list | tuple):
+        h.update(f"L{len(value)};".encode())
+        for item in value:
+            _feed(h, item)
+    elif isinstance(value, bool | np.bool_):
+        h.update(b"T" if value else b"F")
+    elif isinstance(value, int | np.integer):
+        h.update(f"i{int(value)};".encode())
+    elif isinstance(value, float | np.floating):
+        h.update(b"f" + np.float64(value).tobytes())
+    elif isinstance(value, str):
+        h.update(f"s{len(value)};{value}".encode())
+    elif value is None:
+        h.update(b"N")
+    else:
+        raise TypeError(f"cannot fingerprint a {type(value)!r}")
+
+
+def fingerprint(scenario: Scenario, steps: int = DEFAULT_STEPS) -> str:
+    """``sha256:<hex>`` of ``steps`` env steps of ``scenario`` under seeded random actions."""
+    kwargs = dict(scenario.kwargs)
+    experiment = kwargs.pop("experiment", None)
+    env = sim_env.parallel_env(experiment, **kwargs)
+    rng = np.random.default_rng(scenario.seed)
+    h = hashlib.sha256()
+    episode = 0
+    try:
+        observations, infos = env.reset(seed=scenario.seed)
+        _feed(h, [observations, infos])
+        for _ in range(steps):
+            ready = [a for a in env.agents if infos[a]["ready"]]
+            actions = {a: int(rng.integers(env.action_space(a).n)) for a in ready}
+            observations, rewards, terminations, truncations, infos = env.step(actions)
+            _feed(h, [observations, rewards, terminations, truncations, infos])
+            if not env.agents:
+                episode += 1
+                observations, infos = env.reset(seed=scenario.seed + episode)
+                _feed(h, [observations, infos])
+    finally:
+        env.close()
+    return f"sha256:{h.hexdigest()}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = CommandParser(prog="python -m benchmarks.behaviour_hashes", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenarios", nargs="+", choices=sorted(SCENARIOS), default=sorted(SCENARIOS))
+    parser.add_argument("--steps", type=bounded_int(1), default=DEFAULT_STEPS, help="env steps per scenario")
+    parser.add_argument("--write", action="store_true", help="record the current hashes as the expected ones")
+    parser.add_argument("--expected", type=Path, default=EXPECTED)
+    args = parser.parse_args(argv)
+    recorded = json.loads(args.expected.read_text()) if args.expected.is_file() else {"steps": args.steps, "hashes": {}}
+    if not args.write and recorded["steps"] != args.steps:
+        parser.error(f"{args.expected} holds hashes of {recorded['steps']} steps; run with --steps {recorded['steps']}")
+    mismatches = []
+    for name in args.scenarios:
+        start = time.perf_counter()
+        digest = fingerprint(SCENARIOS[name], args.steps)
+        expected = recorded["hashes"].get(name)
+        verdict = "recorded" if args.write else ("same" if digest == expected else "DIFFERENT")
+        if not args.write and digest != expected:
+            mismatches.append(name)
+        print(f"{name}: {digest[:23]}... {verdict} ({time.perf_counter() - start:.1f} s)", flush=True)
+        recorded["hashes"][name] = digest
+    if args.write:
+        recorded["steps"] = args.steps
+        recorded["hashes"] = dict(sorted(recorded["hashes"].items()))
+        args.expected.write_text(json.dumps(recorded, indent=2) + "\n")
+        print(f"wrote {args.expected}")
+        return 0
+    if mismatches:
+        print(f"behaviour changed in {len(mismatches)} scenario(s): {', '.join(mismatches)}", file=sys.stderr)
+        return 1
+    print(f"all {len(args.scenarios)} scenarios behave as recorded")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
