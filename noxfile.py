@@ -61,7 +61,7 @@ def bench_env(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def behaviour(session: nox.Session) -> None:
-    """Seeded episodes of every layout, camera and robot type hashed against benchmarks/results/behaviour_hashes.json."""
+    """Seeded episodes of every layout, camera and robot type against benchmarks/results/behaviour_hashes.json."""
     session.install("-e", ".")
     session.run("python", "-m", "benchmarks.behaviour_hashes", *session.posargs)
 
