@@ -22,6 +22,7 @@ nav:
       - Reproducing the paper: reproduction.md
   - Extending: extending.md
   - Benchmarks: benchmarks.md
+  - Behaviour the package relies on: behaviour.md
   - Differences from the reference: differences.md
   - API reference:
       - sim_env: api/sim_env.md

@@ -1,4 +1,6 @@
-"""The paper's Tables I, II and III from whatever results exist, with the paper's protocol (reference §9.2).
+"""The paper's Tables I, II and III from whatever results exist, with the paper's protocol.
+
+The protocol is docs/behaviour.md#evaluation-protocol.
 
     python -m benchmarks.tables [--results benchmarks/results/paper] [--fixed-cutoff TICKS] [--output DIR]
 

@@ -4,7 +4,7 @@
 >>> cfg.total_decisions, cfg.warmup_decisions, cfg.train_every, cfg.gamma
 (160000, 4000, 4, 0.85)
 
-The schedule follows the paper's appendix and reference §8.3: a per-robot budget (40k decisions for lifting and
+The schedule follows the paper's appendix (docs/behaviour.md#learner): a per-robot budget (40k decisions for lifting and
 throwing, 60k for pushing, 3750 for rescue) times the number of robots; a random warm-up of 1/40 of the budget
 before it; epsilon from 1 to 0.01 over the first 1/10; one update every ``n_robots`` decisions; gamma from the
 reference's sweep list (0.75 for one robot, 0.85 for teams; rescue 0.2 and 0.35).
@@ -26,7 +26,8 @@ from typing import Any
 
 import yaml
 
-# Per-robot budgets (reference §8.3): the team budget is this times the robot count, for the costliest type present.
+# Per-robot budgets (docs/behaviour.md#learner): the team budget is this times the robot count, for the costliest
+# type present.
 _BUDGET_PER_ROBOT = {"lifting": 40_000, "throwing": 40_000, "pushing": 60_000, "rescue": 3_750}
 # The reference's gamma list and start indices (lifting / pushing / throwing at 0.75, rescue at 0.2; +1 for teams).
 _GAMMAS = (0.2, 0.35, 0.5, 0.65, 0.75, 0.85)

@@ -1,8 +1,8 @@
 """Env workers: each env steps in its own process (or in this one when there is one), round robin.
 
-One timestep = one env step in one worker (reference §8.6): the learner reads worker k's last result, chooses the
-ready agent's action, sends it, and moves to worker k + 1 while worker k steps. Workers run concurrently with the
-learner; the order of everything the learner sees is fixed, so runs are reproducible.
+One timestep = one env step in one worker (docs/behaviour.md#learner): the learner reads worker k's last result,
+chooses the ready agent's action, sends it, and moves to worker k + 1 while worker k steps. Workers run concurrently
+with the learner; the order of everything the learner sees is fixed, so runs are reproducible.
 
 Every worker seeds episode e from ``(seed, worker, e)`` and logs the episode's actions; a checkpoint keeps that log
 and a resume replays it on a fresh env (the simulator is deterministic), so training resumes exactly mid-episode.

@@ -1,4 +1,4 @@
-"""``marl-eval <run>``: the paper's evaluation protocol on a trained policy (reference §9).
+"""``marl-eval <run>``: the paper's evaluation protocol on a trained policy (docs/behaviour.md#evaluation-protocol).
 
     marl-eval runs/rescue_1-small_empty-base-20261213-120000
     marl-eval runs/my_run --episodes 5 --random     # the random policy in the same env, as a baseline

@@ -3,9 +3,9 @@
 Both networks map a ``(B, C_in, 96, 96)`` observation to a ``(B, C_out, 96, 96)`` map, pixel-aligned with the
 action map, so a flat argmax is an action index in the env's (channel, row, col) order.
 
-* ``paper``: the ResNet-18 FCN of the paper (reference §8.1): stride-2 stem and max-pool, four stride-1 stages,
-  24 x 24 x 512 features, 1x1 convolutions with two bilinear x2 upsamplings. About 10 s per batch-32 update on two
-  CPU cores; meant for GPUs.
+* ``paper``: the ResNet-18 FCN of the paper (docs/behaviour.md#learner): stride-2 stem and max-pool, four stride-1
+  stages, 24 x 24 x 512 features, 1x1 convolutions with two bilinear x2 upsamplings. About 10 s per batch-32 update
+  on two CPU cores; meant for GPUs.
 * ``fast``: a small ResNet U-Net for CPUs between 48 x 48 and 12 x 12; the input enters and the Q-map leaves
   through an exact 2 x 2 space-to-depth rearrangement, so nothing runs at 96 x 96.
 * ``fast_fullres``: the first CPU network, whose last stage runs at 96 x 96; the learner benchmark's baseline.
@@ -52,7 +52,7 @@ def mark_target_statistics(target_params: TensorDictBase) -> int:
 
 
 def _init_weights(module: nn.Module) -> None:
-    # Kaiming normal (fan_out, relu) for convolutions; BN weight 1, bias 0 (reference §8.1).
+    # Kaiming normal (fan_out, relu) for convolutions; BN weight 1, bias 0 (docs/behaviour.md#learner).
     for m in module.modules():
         if isinstance(m, nn.Conv2d):
             nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
@@ -103,7 +103,10 @@ def _up(x: torch.Tensor, size: tuple[int, int] | None = None) -> torch.Tensor:
 
 
 class PaperFCN(nn.Module):
-    """The paper's ResNet-18 FCN (reference §8.1): features at 1/4 resolution, two bilinear x2 upsamplings."""
+    """The paper's ResNet-18 FCN: features at 1/4 resolution, two bilinear x2 upsamplings.
+
+    See docs/behaviour.md#learner.
+    """
 
     def __init__(self, in_channels: int, out_channels: int):
         super().__init__()

@@ -1,7 +1,7 @@
-"""Spatial action maps: pure conversions between action indices, egocentric pixels and world targets (ref. §3.1-3.2).
+"""Spatial action maps: pure conversions between action indices, egocentric pixels and world targets.
 
 The action map is 96 x 96 pixels covering 1 m x 1 m around the agent, which sits on the corner between the four
-central pixels and faces up (row 0 is ahead).
+central pixels and faces up (row 0 is ahead); see docs/behaviour.md#action-maps.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The event-driven simulator: apply one decision, tick physics until some robot needs a new action.
 
-At most one robot is ready at a time (reference §4): robots that finish in the same tick queue up and decide one
-after another in zero-tick steps, so each decision sees the others' current intentions.
+At most one robot is ready at a time (docs/behaviour.md#decision-loop): robots that finish in the same tick queue up
+and decide one after another in zero-tick steps, so each decision sees the others' current intentions.
 """
 
 from __future__ import annotations
@@ -154,7 +154,10 @@ class Simulation:
                              f"after {PLACEMENT_ATTEMPTS} attempts")  # fmt: skip
 
     def _settle(self) -> None:
-        """Let stacked or overlapping objects come to rest; these ticks are not counted (reference §1.7)."""
+        """Let stacked or overlapping objects come to rest; these ticks are not counted.
+
+        See docs/behaviour.md#random-initialisation.
+        """
         bodies = [r.body.body_id for r in self.robots] + self.objects.ids
         self.world.step()
         self.world.step()
@@ -206,14 +209,14 @@ class Simulation:
             for r in robots:
                 r.stop()
         elif self.ready is not None:
-            self.capture(self.ready)  # the deciding robot looks before it chooses (reference §4 step 6)
+            self.capture(self.ready)  # the deciding robot looks before it chooses (docs/behaviour.md#decision-loop)
         return StepOutcome(ticks, terminated, truncated and not terminated)
 
     def _process_objects(self, tracked: np.ndarray, start: np.ndarray | None) -> None:
         """After the ticks: repair objects stuck in or on obstacles, credit pushers, gather objects in the receptacle.
 
-        Each object is credited to the robot closest to it (reference §4 step 5); only pushing robots earn from
-        this: the distance an object moved toward the receptacle and its success reward.
+        Each object is credited to the robot closest to it (docs/behaviour.md#decision-loop); only pushing robots
+        earn from this: the distance an object moved toward the receptacle and its success reward.
         """
         available = self.objects.available()
         if len(available) == 0:
@@ -304,7 +307,7 @@ class Simulation:
         return {r.index: Broadcast(r.index, r.intention) for r in self.robots if r.state is not RobotState.IDLE}
 
     def on_periodic_capture(self, robot: Robot) -> None:
-        """Every 200 ticks of an action the robot looks again (reference §3.3)."""
+        """Every 200 ticks of an action the robot looks again (docs/behaviour.md#motion-controller)."""
         self.capture(robot)
 
     def receptacle_distance(self, robot: Robot, xy) -> float:

@@ -1,4 +1,4 @@
-"""The paper's experiment matrix as compositions of team x layout x variant (reference §10.3)."""
+"""The paper's experiment matrix as compositions of team x layout x variant (docs/behaviour.md#experiment-matrix)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Partial observability: each robot's map holds only what its own camera saw (reference §5.1 to §5.4)."""
+"""Partial observability: each robot's map holds only what its own camera saw (docs/behaviour.md#camera-and-maps)."""
 
 from __future__ import annotations
 

@@ -92,3 +92,43 @@ def test_site_builds_strictly_with_the_package_s_own_pictures(tmp_path):
     assert build.returncode == 0, build.stdout + build.stderr
     assert "Action Space" in (tmp_path / "site" / "envs" / "foraging" / "index.html").read_text()
     assert (tmp_path / "site" / "images" / "layout_large_rooms.png").is_file()
+
+
+BEHAVIOUR = ROOT / "docs" / "behaviour.md"
+POINTER = re.compile(r"behaviour\.md#([\w-]+)")
+SCANNED_DIRS = ("sim_env", "marl_agents", "benchmarks", "tests", "docs", "recipes")
+SCANNED_FILES = ("README.md", "mkdocs.yml", "noxfile.py", "pyproject.toml")
+TEXT_SUFFIXES = {".py", ".md", ".yml", ".yaml", ".toml", ".txt", ".cfg", ".sh", ".json"}
+# A private document that the repository must not cite; the strings are built in pieces so this file does not match.
+PRIVATE_MENTIONS = ("reference" + "-implementation", "reference " + "\N{SECTION SIGN}", "ref. " + "\N{SECTION SIGN}")
+
+
+def _repository_texts() -> list[tuple[Path, str]]:
+    paths = [p for d in SCANNED_DIRS for p in sorted((ROOT / d).rglob("*"))] + [ROOT / f for f in SCANNED_FILES]
+    return [(p, p.read_text(errors="replace")) for p in paths
+            if p.is_file() and p.suffix in TEXT_SUFFIXES and "__pycache__" not in p.parts]  # fmt: skip
+
+
+def _behaviour_anchors() -> set[str]:
+    """The anchors mkdocs gives the page's headings (Python-Markdown's toc slugify, as mkdocs.yml leaves it)."""
+    from markdown.extensions.toc import slugify
+
+    text = re.sub(r"```.*?```", "", BEHAVIOUR.read_text(), flags=re.S)
+    return {slugify(h.strip(), "-") for h in re.findall(r"^#{1,6}\s+(.+?)\s*#*\s*$", text, flags=re.M)}
+
+
+def test_every_pointer_to_the_behaviour_page_names_one_of_its_headings():
+    anchors = _behaviour_anchors()
+    pointers = [(path.relative_to(ROOT), anchor) for path, text in _repository_texts()
+                for anchor in POINTER.findall(text)]  # fmt: skip
+    pointers += [(BEHAVIOUR.relative_to(ROOT), a) for a in re.findall(r"\]\(#([\w-]+)\)", BEHAVIOUR.read_text())]
+    assert len(pointers) >= 40, "the code and docs point at the behaviour page's sections"
+    broken = [f"{path}: #{anchor}" for path, anchor in pointers if anchor not in anchors]
+    assert not broken, f"no such heading in docs/behaviour.md: {broken}; headings: {sorted(anchors)}"
+    assert "behaviour.md" in (ROOT / "mkdocs.yml").read_text(), "the page is in the site's navigation"
+
+
+def test_no_file_cites_the_private_reference_document():
+    found = [f"{path.relative_to(ROOT)}: {mention!r}" for path, text in _repository_texts()
+             for mention in PRIVATE_MENTIONS if mention in text]  # fmt: skip
+    assert not found, found

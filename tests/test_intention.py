@@ -1,4 +1,7 @@
-"""Intention encodings as pure functions on tiny grids, with exact expected values (reference §5.7, §5.8)."""
+"""Intention encodings as pure functions on tiny grids, with exact expected values.
+
+See docs/behaviour.md#intention-encodings.
+"""
 
 from __future__ import annotations
 

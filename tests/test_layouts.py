@@ -1,4 +1,7 @@
-"""Layout geometry (reference §1.4): room sizes, gaps, doors, tunnels, rooms, corners, receptacle, spawn sides."""
+"""Layout geometry: room sizes, gaps, doors, tunnels, rooms, corners, receptacle, spawn sides.
+
+See docs/behaviour.md#rooms-and-layouts.
+"""
 
 from __future__ import annotations
 

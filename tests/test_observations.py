@@ -9,7 +9,8 @@ import sim_env
 from sim_env.rendering import observation_image
 from tests.conftest import random_actions
 
-EXPECTED_CHANNELS = {  # reference §5.10 (the predicted variants add the network's prediction in the learner)
+# docs/behaviour.md#observation-channels (the predicted variants add the network's prediction in the learner)
+EXPECTED_CHANNELS = {
     "base": 4, "ours": 5, "binary": 5, "line": 5, "circle": 5, "history": 5, "spatial": 7, "nonspatial": 10,
     "predicted": 4, "predicted_with_history": 5,
 }  # fmt: skip

@@ -1,4 +1,7 @@
-"""Robot behaviour against the reference's numbers (reference §2, §3, Appendix A)."""
+"""Robot behaviour against the original implementation's numbers.
+
+See docs/behaviour.md#robots, docs/behaviour.md#motion-controller and docs/behaviour.md#measured-figures.
+"""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ class Sender:
 
 @dataclass(frozen=True)
 class IntentionInputs:
-    """The intention part of the observation (reference §5.6 items 6 to 8, in that order).
+    """The intention part of the observation, in this order (docs/behaviour.md#observation-channels).
 
     Attributes:
         intention: path encoding of the intention map, or ``none``.

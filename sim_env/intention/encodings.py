@@ -1,4 +1,4 @@
-"""Intention encodings (reference §5.7, §5.8): pure functions of (paths, grid) -> global float32 maps.
+"""Intention encodings (docs/behaviour.md#intention-encodings): pure functions of (paths, grid) -> global float32 maps.
 
 The maps are drawn in the global frame of a :class:`~sim_env.mapping.grid.MapGrid` and cropped like every other
 channel. ``thickness`` follows the reference: lines are grey-dilated by a disk of radius ``thickness - 1`` (the

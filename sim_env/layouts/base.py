@@ -121,7 +121,10 @@ class LayoutGeometry:
 
 
 def in_receptacle(xy: np.ndarray, receptacle: tuple[float, float]) -> np.ndarray:
-    """Whether object centres count as inside the top-right receptacle (reference §1.5: lower and left bounds only)."""
+    """Whether object centres count as inside the top-right receptacle: lower and left bounds only.
+
+    See docs/behaviour.md#rooms-and-layouts.
+    """
     margin = (RECEPTACLE_SIZE - 0.044) / 2
     xy = np.asarray(xy, dtype=float)
     return (xy[..., 0] > receptacle[0] - margin) & (xy[..., 1] > receptacle[1] - margin)

@@ -1,4 +1,7 @@
-"""The six room layouts of the paper (reference §1.4), each a builder drawing its random offsets."""
+"""The six room layouts of the paper, each a builder drawing its random offsets.
+
+See docs/behaviour.md#rooms-and-layouts.
+"""
 
 from __future__ import annotations
 

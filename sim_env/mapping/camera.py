@@ -1,4 +1,4 @@
-"""The forward-facing RGB-D camera of every robot (reference §5.1, §5.2), rendered with PyBullet.
+"""The forward-facing RGB-D camera of every robot (docs/behaviour.md#camera-and-maps), rendered with PyBullet.
 
 A capture returns what the camera's pixels see as map cells and class values, ready to be written into the
 robot's own overhead map. Rendering is the reference path; any faster way to produce the same points must be held
@@ -87,7 +87,7 @@ class CameraSpec:
 @dataclass
 class CellCapture:
     """What one rendered capture saw, already reduced to map cells: flat cell indices (N,), their class values (N,)
-    and obstacle flags (N,), one entry per cell (the frame's highest point in it, reference §5.4)."""
+    and obstacle flags (N,), one entry per cell (the frame's highest point in it, docs/behaviour.md#camera-and-maps)."""
 
     cells: np.ndarray
     values: np.ndarray
@@ -165,7 +165,8 @@ class RenderedCamera:
         grid = sim.grid
         rows, cols = grid.shape
         classes = sim.classes
-        # Rays that hit nothing within the far plane are written as unknown at their 1 m point (reference §5.4).
+        # Rays that hit nothing within the far plane are written as unknown at their 1 m point
+        # (docs/behaviour.md#camera-and-maps).
         return CellCapture(*frame_cells(
             buffer, seg, tu, tv, eye, forward, right, up, spec.near, spec.far, classes.values, classes.obstacle,
             rows, cols, float(grid.pixels_per_metre),

@@ -1,9 +1,9 @@
 """A rendered depth and segmentation frame turned into map cells (numba), in one pass over its pixels.
 
 Per pixel: the depth from the buffer, the world point on the pixel's ray, its cell and class; per cell the highest
-point of the frame wins (reference §5.4). The arithmetic follows the numpy expressions it replaced operation by
-operation (float32 depth, float64 points rounded to float32), so the cells and values are the same bit for bit; a
-frame of 43 000 pixels takes a fraction of a millisecond instead of about 1.5 ms.
+point of the frame wins (docs/behaviour.md#camera-and-maps). The arithmetic follows the numpy expressions it replaced
+operation by operation (float32 depth, float64 points rounded to float32), so the cells and values are the same bit
+for bit; a frame of 43 000 pixels takes a fraction of a millisecond instead of about 1.5 ms.
 """
 
 from __future__ import annotations

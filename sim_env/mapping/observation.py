@@ -1,6 +1,6 @@
 """Per-agent observations: global channel maps cropped into egocentric 96 x 96 stacks with one affine warp.
 
-Channel order is declared once, by name (:func:`channel_names`). Values (reference §5.6):
+Channel order is declared once, by name (:func:`channel_names`). Values (docs/behaviour.md#observation-channels):
 - ``overhead``: 0 unknown, 1/8 floor, 2/8 obstacle, 3/8 receptacle, 4/8 object, (5 + g)/8 a robot of group g;
 - ``agents``: robot footprints, 1.0 (0.5 for a lifting robot that is not carrying; carrying extends the footprint);
 - ``receptacle_distance``: 0.25 x shortest-path metres to the receptacle, minus the crop's minimum (foraging only);
@@ -84,7 +84,8 @@ def crop(layers: list[np.ndarray], grid_shape, ppm: int, pose, size: int) -> np.
 
 def distance_channels(crops: np.ndarray, global_max: np.ndarray) -> None:
     """In place: unreachable (inf) cells take their map's largest finite distance, then scale and subtract the
-    crop's minimum (reference §5.6). ``crops`` is (k, size, size) in metres, ``global_max`` (k,)."""
+    crop's minimum (docs/behaviour.md#observation-channels). ``crops`` is (k, size, size) in metres, ``global_max``
+    (k,)."""
     for c in range(len(crops)):
         layer = crops[c]
         np.copyto(layer, global_max[c], where=~np.isfinite(layer))

@@ -82,7 +82,10 @@ class Footprint:
 
 
 def robot_footprint(spec: RobotSpec, pose: tuple[float, float, float], carrying: bool) -> Footprint:
-    """The region a robot covers (reference §5.6): base rectangle, backpack disk, and a carried object."""
+    """The region a robot covers: base rectangle, backpack disk, and a carried object.
+
+    See docs/behaviour.md#observation-channels.
+    """
     x, y, h = pose
     c, s = math.cos(h), math.sin(h)
     back, front = BACKPACK_OFFSET, BACKPACK_OFFSET + spec.base_length
@@ -125,7 +128,10 @@ def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
 
 
 def rasterize_overhead(grid: MapGrid, layout) -> np.ndarray:
-    """The static ground-truth overhead classes: floor in the room, obstacles, and the receptacle (reference §5.2)."""
+    """The static ground-truth overhead classes: floor in the room, obstacles, and the receptacle.
+
+    See docs/behaviour.md#camera-and-maps.
+    """
     from sim_env.mapping.observation import FLOOR, OBSTACLE, RECEPTACLE  # the class values live with the channels
 
     static = np.zeros(grid.shape, np.float32)

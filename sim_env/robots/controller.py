@@ -1,4 +1,4 @@
-"""The waypoint-following motion primitive (reference §3.2 to §3.4), stepped once per physics tick.
+"""The waypoint-following motion primitive (docs/behaviour.md#motion-controller), stepped once per physics tick.
 
 It runs thousands of times per decision, so it works on plain floats and calls PyBullet as little as it can.
 """
@@ -42,7 +42,7 @@ class Plan:
 
 
 def plan_waypoints(path: np.ndarray, heading: float, standoff: float) -> tuple[np.ndarray, np.ndarray]:
-    """Turn an end-effector path into robot waypoints and headings (reference §3.2 steps 4 to 7).
+    """Turn an end-effector path into robot waypoints and headings (docs/behaviour.md#motion-controller).
 
     The last point is pulled back by the standoff so the end effector, not the robot origin, reaches the target;
     if that would make the robot reverse over its last segment, it stops at the pulled-back point and turns there.
@@ -109,7 +109,8 @@ class MotionController:
             if self.ticks > MAX_ACTION_TICKS:
                 return EndReason.TICK_LIMIT
             if not_moving:
-                # A stalled robot counts its waypoint as reached, even when blocked (reference §3.3).
+                # A stalled robot counts its waypoint as reached, even when blocked
+                # (docs/behaviour.md#motion-controller).
                 self.index += 1
                 if self.index >= len(self._waypoints):
                     return EndReason.REACHED

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from sim_env.core import Simulation
     from sim_env.robots.types import RobotType
 
-MAP_CAPTURE_PERIOD = 200  # ticks between map updates during an action (reference §3.3)
+MAP_CAPTURE_PERIOD = 200  # ticks between map updates during an action (docs/behaviour.md#motion-controller)
 CARRY_REACH = 0.1  # a carried object's far corner from the robot origin
 # Slack for the end-effector body, which pokes 0.6 mm past the radius; the broadphase boxes of other bodies
 # already carry Bullet's 0.02 m contact margin, so the query stays conservative.

@@ -1,11 +1,14 @@
-"""Robot constants: the Anki-Vector-like body shared by all types and the per-type dimensions (reference §2)."""
+"""Robot constants: the Anki-Vector-like body shared by all types and the per-type dimensions.
+
+See docs/behaviour.md#robots.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-# The common body (reference §2.1). The robot origin is at floor level, x forward.
+# The common body (docs/behaviour.md#robots). The robot origin is at floor level, x forward.
 HALF_WIDTH = 0.03
 BACKPACK_OFFSET = -0.0135
 BACKPACK_RADIUS = 0.03
@@ -18,7 +21,7 @@ CONSTRAINT_MAX_FORCE = 10.0
 OBJECT_SIZE = 0.044
 OBJECT_HALF = OBJECT_SIZE / 2
 
-# Heights of a carried object's centre and of a dropped object's centre at release (reference §2.5).
+# Heights of a carried object's centre and of a dropped object's centre at release (docs/behaviour.md#robots).
 CARRY_HEIGHT = 0.04 + OBJECT_HALF
 DROP_HEIGHT = HEIGHT + OBJECT_HALF
 

@@ -118,7 +118,7 @@ class LiftingRobot(_GraspingRobot):
         x, y, h = robot.pose()
         drop = sim.forward_point(x, y, h, self.spec.drop_forward, DROP_HEIGHT)
         sim.world.teleport(body, drop, h)
-        # The drop is judged where the object is released, not where it comes to rest (reference §2.5).
+        # The drop is judged where the object is released, not where it comes to rest (docs/behaviour.md#robots).
         if sim.in_receptacle(drop[:2]):
             sim.gather_object(k, robot, rewarded=True)
         else:

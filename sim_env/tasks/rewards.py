@@ -13,7 +13,7 @@ REWARD_TERMS = ("success", "partial", "obstacle_collision", "robot_collision", "
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the reward terms (the paper's values; reference §6.1).
+    """Weights of the reward terms (the paper's values; docs/behaviour.md#rewards-and-termination).
 
     Attributes:
         success: per object removed (gathered or rescued) to the credited robot.
