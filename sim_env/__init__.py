@@ -22,6 +22,7 @@ from sim_env.errors import (
     InvalidArgumentError,
     InvalidConfigError,
     PlacementError,
+    ResetNeededError,
     SimEnvError,
     UnknownNameError,
 )
@@ -98,6 +99,7 @@ __all__ = [
     "InvalidArgumentError",
     "InvalidConfigError",
     "PlacementError",
+    "ResetNeededError",
     "SimEnvError",
     "SpatialIntentionParallelEnv",
     "UnknownNameError",

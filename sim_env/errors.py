@@ -50,6 +50,10 @@ class InvalidArgumentError(SimEnvError, ValueError, TypeError):
     ``TypeError`` alike, since a wrong type and a wrong value of it are the same mistake to a caller."""
 
 
+class ResetNeededError(SimEnvError, RuntimeError):
+    """A call that needs an episode (``state()``, ``render()``) before the first ``reset()``."""
+
+
 class IgnoredOptionsWarning(UserWarning):
     """``reset`` was given options, which this env does not take (they are ignored)."""
 

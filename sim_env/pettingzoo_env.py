@@ -64,6 +64,7 @@ from sim_env.errors import (
     IgnoredOptionsWarning,
     InvalidActionError,
     InvalidArgumentError,
+    ResetNeededError,
 )
 from sim_env.mapping.observation import Observer
 from sim_env.rendering import Renderer
@@ -264,12 +265,18 @@ class SpatialIntentionParallelEnv(ParallelEnv):
     # -- extras ----------------------------------------------------------------------------------------------
     def state(self) -> np.ndarray:
         """Global ground-truth overhead and agent maps (2, H, W), for centralised critics."""
+        self._require_episode("state")
         return self.observer.state()
+
+    def _require_episode(self, call: str) -> None:
+        if self.sim.layout is None:  # nothing is built before the first reset
+            raise ResetNeededError(f"{call}() needs an episode: call reset() first")
 
     def render(self):
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
+        self._require_episode("render")
         if self._renderer is None:
             self._renderer = Renderer(self.render_mode)
         frame = self._renderer.frame(self.sim)

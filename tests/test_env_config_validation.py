@@ -16,6 +16,7 @@ from sim_env.errors import (
     IgnoredOptionsWarning,
     InvalidArgumentError,
     InvalidConfigError,
+    ResetNeededError,
     SimEnvError,
     UnknownNameError,
 )
@@ -126,6 +127,21 @@ def test_reset_warns_about_the_options_it_ignores(env):
         warnings.simplefilter("error")
         env.reset(seed=0, options={})
         env.reset(seed=0, options=None)
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_state_and_render_before_the_first_reset_say_so(render_mode):
+    e = sim_env.parallel_env(EXPERIMENT, render_mode=render_mode)
+    try:
+        with pytest.raises(ResetNeededError, match=r"state\(\) needs an episode: call reset\(\) first"):
+            e.state()
+        if render_mode is not None:
+            with pytest.raises(ResetNeededError, match=r"render\(\) needs an episode"):
+                e.render()
+        e.reset(seed=0)
+        assert e.state().ndim == 3
+    finally:
+        e.close()
 
 
 def test_invalid_argument_errors_are_value_and_type_errors():
