@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pettingzoo.utils.conversions import parallel_to_aec
-
+from sim_env.aec_env import TurnBasedAECEnv
 from sim_env.config import INTENTIONS, TASKS, EnvConfig, make_config
 from sim_env.errors import (
     ActionTypeError,
@@ -61,8 +60,9 @@ def experiments() -> tuple[str, ...]:
 
 
 def env(experiment: str | None = None, **kwargs: Any):
-    """The AEC view of :func:`parallel_env` (``parallel_to_aec``), for AEC-only tools."""
-    return parallel_to_aec(parallel_env(experiment, **kwargs))
+    """The turn-based (AEC) view of :func:`parallel_env`: ``agent_selection`` is always the ready agent, so every
+    action a turn-based learner takes is the one the env executes (:class:`TurnBasedAECEnv`)."""
+    return TurnBasedAECEnv(parallel_env(experiment, **kwargs))
 
 
 def _foraging(**kwargs: Any):
@@ -102,6 +102,7 @@ __all__ = [
     "ResetNeededError",
     "SimEnvError",
     "SpatialIntentionParallelEnv",
+    "TurnBasedAECEnv",
     "UnknownNameError",
     "__version__",
     "env",

@@ -31,7 +31,8 @@ def test_parallel_api(layout, team, task):
 
 @pytest.mark.parametrize(("layout", "team", "task"), CASES)
 def test_aec_api(layout, team, task):
-    aec = parallel_to_aec(sim_env.parallel_env(team=team, layout=layout, task=task))
+    aec = sim_env.env(team=team, layout=layout, task=task)
+    assert isinstance(aec, sim_env.TurnBasedAECEnv)
     api_test(aec, num_cycles=CYCLES)
     aec.close()
 
@@ -43,10 +44,10 @@ def test_render(layout, team, task):
 
 @pytest.mark.parametrize(("layout", "team", "task"), CASES)
 def test_max_cycles(layout, team, task):
-    module = types.SimpleNamespace(
-        parallel_env=functools.partial(sim_env.parallel_env, team=team, layout=layout, task=task),
-        env=functools.partial(sim_env.env, team=team, layout=layout, task=task),
-    )
+    # PettingZoo's max_cycles_test counts rounds in which every agent acts once, which is what parallel_to_aec makes
+    # of the parallel env (one parallel step per round); the turn-based view counts decisions (test below).
+    parallel = functools.partial(sim_env.parallel_env, team=team, layout=layout, task=task)
+    module = types.SimpleNamespace(parallel_env=parallel, env=lambda **kw: parallel_to_aec(parallel(**kw)))
     max_cycles_test(module)
 
 
