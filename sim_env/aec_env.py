@@ -30,6 +30,7 @@ class TurnBasedAECEnv(AECEnv):
         self.metadata = parallel.metadata
         self.render_mode = parallel.render_mode
         self.possible_agents = list(parallel.possible_agents)
+        self.state_space = parallel.state_space
         self.agents: list[str] = []
         self._observations: dict[str, np.ndarray] = {}
 

@@ -66,6 +66,8 @@ from sim_env.errors import (
     InvalidArgumentError,
     ResetNeededError,
 )
+from sim_env.layouts import LAYOUTS
+from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import Observer
 from sim_env.rendering import Renderer
 from sim_env.robots.robot import RobotState
@@ -111,6 +113,8 @@ class SpatialIntentionParallelEnv(ParallelEnv):
             name: gymnasium.spaces.Discrete(self.sim.types[group].spec.action_channels * size * size)
             for name, group in zip(self.possible_agents, self._groups(), strict=True)
         }
+        rows, cols = _room_grid(config).shape
+        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (2, rows, cols), np.float32)
         self._renderer: Renderer | None = None
         self._done = True
         self._steps = 0
@@ -264,7 +268,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
 
     # -- extras ----------------------------------------------------------------------------------------------
     def state(self) -> np.ndarray:
-        """Global ground-truth overhead and agent maps (2, H, W), for centralised critics."""
+        """Global ground-truth overhead and agent maps (2, H, W) in [0, 1], for centralised critics (state_space)."""
         self._require_episode("state")
         return self.observer.state()
 
@@ -290,3 +294,9 @@ class SpatialIntentionParallelEnv(ParallelEnv):
             self._renderer.close()
             self._renderer = None
         self.sim.close()
+
+
+def _room_grid(config: EnvConfig) -> MapGrid:
+    """The global map grid of the config's room (its size is fixed per layout; only offsets inside it are random)."""
+    geometry = LAYOUTS[config.layout](np.random.default_rng(0), config.task == "foraging")
+    return MapGrid(geometry.room_length, geometry.room_width, config.pixels_per_metre)

@@ -75,3 +75,15 @@ def test_experiment_names_construct():
 def test_parallel_api_with_camera_observations(layout):
     env = sim_env.parallel_env("lifting_2_throwing_2-large_empty-ours", layout=layout, partial_observations=True)
     parallel_api_test(env, num_cycles=10)
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_state_lies_in_the_state_space_defined_before_reset(layout):
+    env = sim_env.parallel_env(team="lifting_2_pushing_2", layout=layout)
+    space = env.state_space  # defined at construction, for centralised critics built before the first reset
+    assert sim_env.env(team="lifting_2_pushing_2", layout=layout).state_space == space
+    env.reset(seed=0)
+    for _ in range(5):
+        assert space.contains(env.state())
+        env.step({a: env.action_space(a).sample() for a in env.agents})  # only the ready agent's action is used
+    env.close()
