@@ -69,7 +69,7 @@ def behaviour(session: nox.Session) -> None:
 @nox.session(python=PYTHON)
 def bench_paths(session: nox.Session) -> None:
     """Shortest-path distance images: the planner's grid search against scipy and scikit-image."""
-    session.install("-e", ".")
+    session.install("-e", ".", "scikit-image>=0.22,<0.27")
     session.run("python", "-m", "benchmarks.bench_paths", *session.posargs)
 
 

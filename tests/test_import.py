@@ -1,4 +1,4 @@
-"""sim_env must stay importable without torch or the learner."""
+"""sim_env must stay importable without torch, the learner, or the test-only scikit-image."""
 
 import subprocess
 import sys
@@ -7,9 +7,11 @@ import sys
 def test_importing_sim_env_imports_no_torch():
     code = (
         "import sys, sim_env\n"
-        "env = sim_env.parallel_env(team='lifting_1', layout='small_empty')\n"
+        "env = sim_env.parallel_env(team='lifting_2_pushing_2', layout='large_doors', intention='line')\n"
         "env.reset(seed=0)\n"
-        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'torchrl', 'tensordict', 'marl_agents'))\n"
+        "env.step({a: 0 for a in env.agents})\n"
+        "unwanted = ('torch', 'torchrl', 'tensordict', 'marl_agents', 'skimage', 'networkx')\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in unwanted)\n"
         "print(bad)\n"
         "sys.exit(1 if bad else 0)\n"
     )

@@ -104,6 +104,16 @@ def test_room_mask_sizes_in_pixels():
 # --- configuration spaces -----------------------------------------------------------------------------------------
 
 
+def test_disk_is_scikit_images_disk():
+    from sim_env.mapping.grid import disk as our_disk
+
+    for radius in range(41):
+        np.testing.assert_array_equal(our_disk(radius), disk(radius).astype(np.uint8))
+    for bad in (-1, 2.0, True):
+        with pytest.raises(ValueError, match="non-negative integer"):
+            our_disk(bad)
+
+
 @pytest.mark.parametrize(("radius", "radius_px"), [(0.0596, 5), (0.0640, 6), (0.0649, 6)])
 def test_cspace_inflates_a_single_pixel_by_a_disk(radius, radius_px):
     occ = empty(LARGE)

@@ -12,17 +12,16 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from skimage.morphology import disk
 
 from sim_env.intention.kernels import draw_ramp_path
-from sim_env.mapping.grid import MapGrid
+from sim_env.mapping.grid import MapGrid, disk
 
 NONSPATIAL_SCALE = 0.025
 
 
 @lru_cache(maxsize=8)
 def _kernel(radius: int) -> np.ndarray:
-    return disk(radius).astype(np.uint8)
+    return disk(radius)
 
 
 Box = tuple[int, int, int, int]  # first row, last row, first column, last column (inclusive)

@@ -102,3 +102,15 @@ def _room_mask(grid: MapGrid, inset: float) -> np.ndarray:
     mask[grid.room_bounds(inset)] = True
     mask.setflags(write=False)
     return mask
+
+
+def disk(radius: int) -> np.ndarray:
+    """The Euclidean disk of ``radius`` cells, a (2r + 1) x (2r + 1) uint8 mask: 1 where dx^2 + dy^2 <= r^2.
+
+    The structuring element of the configuration spaces and of the intention lines' thickening (the same mask as
+    scikit-image's ``morphology.disk``, which the tests hold it to).
+    """
+    if isinstance(radius, bool) or not isinstance(radius, int | np.integer) or radius < 0:
+        raise ValueError(f"disk radius must be a non-negative integer, got {radius!r}")
+    offsets = np.arange(-radius, radius + 1)
+    return (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius**2).astype(np.uint8)

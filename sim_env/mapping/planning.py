@@ -15,11 +15,10 @@ from itertools import pairwise
 import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
-from skimage.morphology import disk
 
 from sim_env.errors import SimEnvError
 
-from .grid import XY, MapGrid
+from .grid import XY, MapGrid, disk
 from .grid_search import grid_shortest_paths, line_is_free, predecessor_path
 
 # Douglas-Peucker tolerance in pixels for simplifying the dense pixel path.
@@ -38,8 +37,8 @@ class NoFreeSpaceError(SimEnvError, RuntimeError):
 
 @lru_cache(maxsize=16)
 def disk_kernel(radius_px: int) -> np.ndarray:
-    """Euclidean disk structuring element (skimage's `disk`) as a read-only uint8 array for cv2."""
-    kernel = disk(radius_px).astype(np.uint8)
+    """Euclidean disk structuring element (:func:`~sim_env.mapping.grid.disk`) as a read-only uint8 array for cv2."""
+    kernel = disk(radius_px)
     kernel.setflags(write=False)
     return kernel
 
