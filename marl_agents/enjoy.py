@@ -9,6 +9,7 @@ expects the most return, with the chosen pixel marked.
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -50,6 +51,10 @@ def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400
 
     if out.suffix not in VIDEO_SUFFIXES:
         raise ConfigError(f"output {out} must end in one of {', '.join(VIDEO_SUFFIXES)}")
+    if out.suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        # Checked before the episode: without it imageio hands .mp4 to another plugin, which fails with a TypeError.
+        raise ConfigError("writing MP4 needs imageio-ffmpeg: pip install 'spatial-intention-maps[video]' "
+                          "(or imageio-ffmpeg), or write a .gif")  # fmt: skip
     config, policy, _ = load_policy(run_dir)
     cycles = min(max_steps, config.env.get("max_cycles") or max_steps)
     env = make_env(config, render_mode="rgb_array", max_cycles=cycles)
@@ -80,10 +85,7 @@ def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400
     if out.suffix == ".gif":
         imageio.mimsave(out, frames, duration=1000 / 8, loop=0)
     else:
-        try:
-            imageio.mimsave(out, frames, fps=8)
-        except (ImportError, ValueError) as exc:
-            raise ConfigError(f"writing MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg): {exc}") from exc
+        imageio.mimsave(out, frames, fps=8, plugin="FFMPEG")
     return dict(team)
 
 

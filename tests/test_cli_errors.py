@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import pytest
 import torch
 
@@ -137,3 +139,11 @@ def test_demos_refuse_bad_input_in_one_line(tmp_path, capsys, command, prog, arg
     assert _exit_status(command, [*args, "--output", str(tmp_path / "out")]) == 2
     assert message in _one_line(capsys, prog)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("imageio_ffmpeg") is not None, reason="imageio-ffmpeg is installed")
+def test_mp4_without_an_ffmpeg_writer_is_refused_before_the_episode(trained_run, tmp_path, capsys):
+    out = tmp_path / "episode.mp4"
+    assert enjoy.main([str(trained_run), "--out", str(out)]) == 2
+    assert "writing MP4 needs imageio-ffmpeg" in _one_line(capsys, "marl-enjoy")
+    assert not out.exists()
