@@ -37,7 +37,6 @@ from marl_agents.replay import DURATION_KEY, add_transitions, make_replay_buffer
 from marl_agents.transitions import MacroTransition
 
 MAP_SIZE = 96
-_BN_BUFFERS = ("running_mean", "running_var", "num_batches_tracked")
 # The key TorchRL's value estimator raises gamma to the power of; present only in SMDP batches (see the module doc).
 DISCOUNT_EXPONENT_KEY = "discount_exponent"
 
@@ -100,10 +99,11 @@ class TypeLearner:
         ).to(device)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=config.gamma)
         self.loss.value_estimator.set_keys(steps_to_next_obs=DISCOUNT_EXPONENT_KEY)
-        # HardUpdate copies when its counter reaches the interval and then restarts from 0, i.e. every interval + 1
-        # calls; the paper copies every target_update_every decisions. Created before anything reads the target
-        # parameters: TorchRL warns about reads from a loss that has no updater yet.
-        self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every - 1)
+        # Registered before anything reads the target parameters (TorchRL warns about reads from a loss that has no
+        # updater), but never stepped: its interval counts differently from one TorchRL release to the next (0.14
+        # copied every interval + 1 calls, 0.15 every interval), so step_target counts and copies itself.
+        self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every)
+        self.target_counter = 0  # env steps since the last copy
         mark_target_statistics(self.loss.target_value_network_params)
         self.optimizer = torch.optim.SGD(
             self.loss.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
@@ -226,19 +226,21 @@ class TypeLearner:
 
     def target_copy_due(self) -> bool:
         """Whether the next :meth:`step_target` copies the online network (no update may be running then)."""
-        return self.target_updater.counter == self.target_updater.value_network_update_interval
+        return self.target_counter + 1 >= self.config.target_update_every
 
     def step_target(self) -> None:
-        """Count one env step toward the target update (counted from 0 including warm-up, as the paper's code)."""
-        copies_now = self.target_copy_due()
-        self.target_updater.step()
-        if copies_now:
-            # HardUpdate copies parameters only; the reference's target is a full copy, BatchNorm statistics
-            # included (the target normalises with them). Copied in place, so the target flags stay.
-            online, target = self.loss.value_network_params, self.loss.target_value_network_params
+        """Count one env step toward the target update: a copy every ``target_update_every`` steps, the first at
+        step ``target_update_every`` (counted from 0 including warm-up, as the paper's code)."""
+        if not self.target_copy_due():
+            self.target_counter += 1
+            return
+        self.target_counter = 0
+        # A full copy, BatchNorm statistics included (the target normalises with them), in place, so the target
+        # flags of mark_target_statistics stay.
+        online, target = self.loss.value_network_params, self.loss.target_value_network_params
+        with torch.no_grad():
             for key in online.keys(include_nested=True, leaves_only=True):
-                if key[-1] in _BN_BUFFERS:
-                    target[key].data.copy_(online[key].data)
+                target[key].data.copy_(online[key].data)
 
     # -- checkpoints -------------------------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -246,7 +248,7 @@ class TypeLearner:
             "loss": self.loss.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "scaler": self.scaler.state_dict(),
-            "target_counter": self.target_updater.counter,
+            "target_counter": self.target_counter,
             "acting_q_network": self.acting_q_network.state_dict(),
         }
         if self.intention_network is not None and self.intention_optimizer is not None:
@@ -262,7 +264,7 @@ class TypeLearner:
         mark_target_statistics(self.loss.target_value_network_params)
         self.optimizer.load_state_dict(state["optimizer"])
         self.scaler.load_state_dict(state["scaler"])
-        self.target_updater.counter = int(state["target_counter"])
+        self.target_counter = int(state["target_counter"])
         self.acting_q_network.load_state_dict(state["acting_q_network"])
         if self.intention_network is not None and self.intention_optimizer is not None:
             self.intention_network.load_state_dict(state["intention_network"])
