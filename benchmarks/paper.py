@@ -28,7 +28,7 @@ from marl_agents.config import ConfigError, parse_overrides, train_config
 from marl_agents.evaluate import evaluate_run
 from marl_agents.trainer import resolve_device, train_or_resume
 from sim_env.cli import CommandParser, bounded_int, refuse
-from sim_env.errors import closest_names
+from sim_env.errors import did_you_mean
 
 PRESETS = {"foraging": "I", "rescue": "II", "comparisons": "III"}
 DEFAULT_RUNS = Path("runs/paper")
@@ -109,9 +109,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("give --preset and/or --experiments")
     unknown = sorted(set(experiments) - set(sim_env.experiments()))
     if unknown:
-        hints = "".join(f" ({name!r}: did you mean {' or '.join(close)}?)" for name in unknown
-                        if (close := closest_names(name, sim_env.experiments())))  # fmt: skip
-        parser.error(f"unknown experiment(s) {', '.join(unknown)}{hints}; see sim_env.experiments()")
+        named = ", ".join(f"{name!r}{did_you_mean(name, sim_env.experiments())}" for name in unknown)
+        parser.error(f"unknown experiment(s) {named}; see sim_env.experiments()")
     try:
         overrides = parse_overrides(args.overrides)
         for experiment in experiments:

@@ -177,10 +177,9 @@ def _choice(name: str, value: Any, valid: Iterable[str]) -> None:
 
 
 def _did_you_mean(name: Any, valid: Iterable[str]) -> str:
-    from sim_env.errors import closest_names
+    from sim_env.errors import did_you_mean  # here, not at import: --help stays instant
 
-    close = closest_names(name, valid)
-    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+    return did_you_mean(name, valid)
 
 
 def _env_overrides(env: Mapping[str, Any]) -> str:

@@ -23,7 +23,7 @@ class UnknownNameError(SimEnvError, ValueError):
         self.name = name
         self.valid = sorted(valid)
         self.suggestions = closest_names(name, self.valid)
-        hint = f" (did you mean {' or '.join(map(repr, self.suggestions))}?)" if self.suggestions else ""
+        hint = did_you_mean(name, self.valid)
         note = f" ({note})" if note else ""
         super().__init__(f"unknown {kind} {name!r}{hint}{note}; valid {kind}s are: {', '.join(self.valid)}")
 
@@ -31,6 +31,12 @@ class UnknownNameError(SimEnvError, ValueError):
 def closest_names(name: object, valid: Iterable[str], count: int = 3) -> list[str]:
     """The valid names closest to a mistyped one (difflib's ratio), best first; empty when none is close."""
     return difflib.get_close_matches(str(name), list(valid), n=count, cutoff=0.6)
+
+
+def did_you_mean(name: object, valid: Iterable[str]) -> str:
+    """`` (did you mean 'a' or 'b'?)`` for the closest valid names, or an empty string when none is close."""
+    close = closest_names(name, valid)
+    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
 
 
 class InvalidConfigError(SimEnvError, ValueError):
