@@ -230,7 +230,7 @@ class PassStats:
     decisions: int = 0
     """Env steps (decision events)."""
     ticks: int = 0
-    """Simulated physics ticks, from ``infos[a]["team"]["simulated_ticks"]`` (settling ticks at reset excluded)."""
+    """Simulated physics ticks, from ``infos[a]["team_simulated_ticks"]`` (settling ticks at reset excluded)."""
     physics_s: float = 0.0
     """Wall time inside ``stepSimulation``, settling ticks of in-run resets included."""
     physics_calls: int = 0
@@ -282,7 +282,7 @@ class PassStats:
 def _team_ticks(infos: dict[str, dict]) -> int:
     """Ticks simulated so far this episode (every agent's info carries the same team statistics)."""
     for info in infos.values():
-        return int(info["team"]["simulated_ticks"])
+        return int(info["team_simulated_ticks"])
     return 0
 
 

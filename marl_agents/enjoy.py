@@ -22,6 +22,7 @@ from marl_agents.config import ConfigError
 from marl_agents.evaluate import EVAL_SEED_OFFSET, load_policy
 from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import SimEnvError
+from sim_env.infos import team_stats
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 
@@ -62,7 +63,7 @@ def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400
     frames = []
     try:
         observations, infos = env.reset(seed=EVAL_SEED_OFFSET + seed)
-        done, team = False, next(iter(infos.values()))["team"]
+        done, team = False, team_stats(next(iter(infos.values())))
         bar = tqdm(total=max_steps, disable=not progress, desc="recording", unit="step")
         while not done:
             agent = next(a for a, info in infos.items() if info["ready"])
@@ -75,7 +76,7 @@ def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400
             cv2.putText(panel, agent, (6, scene.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
             frames.append(np.concatenate([scene, panel], axis=1))
             observations, _, terminations, truncations, infos = env.step({agent: action})
-            team = next(iter(infos.values()))["team"]
+            team = team_stats(next(iter(infos.values())))
             done = any(terminations.values()) or any(truncations.values())
             bar.update(1)
         bar.close()

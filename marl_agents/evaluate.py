@@ -24,6 +24,7 @@ from marl_agents.checkpoint import CheckpointError, load_checked
 from marl_agents.config import ConfigError, TrainConfig, load_config
 from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import SimEnvError
+from sim_env.infos import team_stats
 
 if TYPE_CHECKING:  # PyTorch is imported when a policy is loaded, so that --help is instant
     from marl_agents.policy import TeamPolicy
@@ -83,7 +84,7 @@ def run_episodes(config: TrainConfig, policy: TeamPolicy | None, episodes: int, 
                     action = policy.act(agent, observations[agent], infos[agent], eps, rng,
                                         ground_truth_intention=False)  # fmt: skip
                 observations, _, terminations, truncations, infos = env.step({agent: action})
-                team = next(iter(infos.values()))["team"]
+                team = team_stats(next(iter(infos.values())))
                 ticks.append(team["simulated_ticks"])
                 objects.append(team["objects_gathered"])
                 collisions.append(team["robot_collisions"])

@@ -43,6 +43,7 @@ from marl_agents.memory import trim_heap
 from marl_agents.policy import TeamPolicy, robot_type
 from marl_agents.replay import export_buffer, import_buffer
 from marl_agents.transitions import MacroTransitionStitcher
+from sim_env.infos import team_stats
 
 TRIM_EVERY = 200  # steps between returning freed heap memory to the OS (marl_agents/memory.py)
 
@@ -347,7 +348,7 @@ class Trainer:
         return result.next_episode
 
     def _log_episode(self, k: int, result: StepResult) -> None:
-        team = next(iter(result.infos.values()))["team"]
+        team = team_stats(next(iter(result.infos.values())))
         losses = {key: float(np.mean(v)) for key, v in self.update_stats.items() if v}
         self.update_stats.clear()
         self.episodes += 1

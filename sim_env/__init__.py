@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from sim_env import infos
 from sim_env.aec_env import TurnBasedAECEnv
 from sim_env.config import INTENTIONS, TASKS, EnvConfig, make_config
 from sim_env.errors import (
@@ -79,7 +80,7 @@ def _rescue(**kwargs: Any):
 def _register() -> None:
     import pettingzoo
 
-    for env_id, entry in (("sim_env/Foraging-v1", _foraging), ("sim_env/Rescue-v1", _rescue)):
+    for env_id, entry in (("sim_env/Foraging-v2", _foraging), ("sim_env/Rescue-v2", _rescue)):
         if env_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", env_id, entry_point=entry)
 
@@ -110,5 +111,6 @@ __all__ = [
     "experiment_names",
     "experiment_settings",
     "experiments",
+    "infos",
     "parallel_env",
 ]

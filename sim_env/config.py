@@ -87,6 +87,8 @@ class EnvConfig:
         inactivity_cutoff_per_robot: decisions per robot without any object removed before the episode truncates.
         max_cycles: optional hard limit on env steps (decision events), as a truncation.
         rewards: weights of the named reward terms.
+        pixels_per_metre: resolution of the overhead maps (the paper's 96 px per metre).
+        action_map_size: side of the egocentric observation and spatial action map in pixels (the paper's 96).
     """
 
     team: tuple[tuple[str, int], ...] = (("lifting", 4),)

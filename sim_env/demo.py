@@ -17,6 +17,7 @@ import numpy as np
 import sim_env
 from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import SimEnvError
+from sim_env.infos import team_stats
 from sim_env.rendering import observation_image
 
 
@@ -49,12 +50,12 @@ def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, fr
         if steps % frame_every == 0 or not env.agents:
             frames.append(env.render())
         if bar is not None:
-            team_info = next(iter(infos.values()))["team"]
+            team_info = team_stats(next(iter(infos.values())))
             bar.set_postfix(objects=team_info["objects_gathered"], ticks=team_info["simulated_ticks"])
             bar.update(1)
     if bar is not None:
         bar.close()
-    team_stats = next(iter(infos.values()))["team"]
+    final = team_stats(next(iter(infos.values())))
     stats = {
         "team": team,
         "layout": layout,
@@ -62,7 +63,7 @@ def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, fr
         "seed": seed,
         "decisions": steps,
         "ended_by": "all objects removed" if any(terminations.values()) else "truncation",
-        **team_stats,
+        **final,
         "returns": {a: round(v, 4) for a, v in returns.items()},
     }
     env.close()

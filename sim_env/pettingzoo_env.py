@@ -20,9 +20,19 @@ the baselines' per-agent channels (``intention_channels="spatial"`` or ``"nonspa
 ``infos[agent]["intention_target"]`` (96 x 96), the target of a predicting network.
 
 ## Rewards
-Named terms (``infos[agent]["reward_terms"]``): success +1 per object gathered or rescued, partial 2.0 x the decrease
-of an object's shortest-path distance to the receptacle, obstacle collision -0.25, robot collision -1, pointless drop
--0.25. What an agent earns between two of its decisions is delivered when it is ready again (or at episode end).
+Named terms (``infos[agent]["reward_<term>"]``, grouped by ``sim_env.infos.reward_terms``): success +1 per object
+gathered or rescued, partial 2.0 x the decrease of an object's shortest-path distance to the receptacle, obstacle
+collision -0.25, robot collision -1, pointless drop -0.25. What an agent earns between two of its decisions is
+delivered when it is ready again (or at episode end).
+
+## Infos
+Flat keys of fixed types and shapes on every step, so that batching tools (TorchRL's ``PettingZooWrapper``,
+PettingZoo's seed tests, vector envs) take them as they are: ``ready`` (bool), ``duration`` (ticks since the agent's
+previous decision), ``intention`` (float32 (64, 2) broadcast path, world frame, zero-padded) with
+``intention_length``, ``reward_<term>`` for each named term, ``agent_<stat>`` (objects, obstacle_collisions,
+robot_collisions, reward) and ``team_<stat>`` (objects_gathered, obstacle_collisions, robot_collisions,
+simulated_ticks, decisions). ``sim_env.infos`` lists them and gives the grouped views (``team_stats(info)``,
+``reward_terms(info)``, ``agent_stats(info)``, ``intention_path(info)``).
 
 ## Starting State
 Random layout offsets, objects and robots per the layout's spawn rules (objects and robots on opposite sides of
@@ -40,6 +50,8 @@ agent's view of the final state.
 paper experiment name as the first argument.
 
 ## Version History
+- v2: infos are flat with fixed keys, types and shapes (v1 nested ``reward_terms``, ``agent_stats`` and ``team``
+  dicts and NaN-padded the intention, which batching tools and PettingZoo's seed tests cannot take).
 - v1: a move that touches an obstacle and another robot in the same tick is penalised for both and counts both
   (v0 gave only the robot collision).
 - v0: initial release (ground-truth observations, intention inputs).
@@ -48,6 +60,7 @@ paper experiment name as the first argument.
 from __future__ import annotations
 
 import numbers
+import pickle
 import warnings
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -66,6 +79,7 @@ from sim_env.errors import (
     InvalidArgumentError,
     ResetNeededError,
 )
+from sim_env.infos import AGENT_STATS, INTENTION_TARGET, MAX_INTENTION_WAYPOINTS, TEAM_STATS, pack_intention
 from sim_env.layouts import LAYOUTS
 from sim_env.mapping.grid import MapGrid
 from sim_env.mapping.observation import Observer
@@ -73,7 +87,6 @@ from sim_env.rendering import Renderer
 from sim_env.robots.robot import RobotState
 from sim_env.tasks.rewards import REWARD_TERMS
 
-MAX_INTENTION_WAYPOINTS = 64
 RENDER_MODES = ("rgb_array", "human")
 
 
@@ -81,7 +94,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
     """Multi-robot foraging / rescue with asynchronous macro-actions; one step = one decision event."""
 
     metadata: ClassVar[dict] = {
-        "name": "sim_env_v0",
+        "name": "sim_env_v2",
         "render_modes": list(RENDER_MODES),
         "render_fps": 8,
         "is_parallelizable": True,
@@ -168,6 +181,13 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         return self._copy_observations(), self._infos(dict.fromkeys(self.agents, self._zero_terms()))
 
     def step(self, actions: dict[str, Any]):
+        """Apply the ready agent's action and run the simulation to the next decision event (or the episode's end).
+
+        ``actions``: agent name to an integer index of its ``Discrete`` space; the ready agent's is required, busy
+        agents' are ignored and may be omitted. Returns ``(observations, rewards, terminations, truncations, infos)``
+        with every live agent in each; a reward is what the agent earned since its previous decision, delivered when
+        it is ready again. ``infos``: see :mod:`sim_env.infos`.
+        """
         if self._done:
             raise EpisodeOverError("step() called after the episode ended; call reset() first")
         ready = self.sim.ready
@@ -242,28 +262,26 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         return dict.fromkeys(REWARD_TERMS, 0.0)
 
     def _infos(self, terms: dict[str, dict[str, float]]) -> dict[str, dict]:
+        # Flat keys of fixed types and shapes (sim_env.infos): batching tools take them as they are.
         sim = self.sim
-        team = dict(sim.team_stats, simulated_ticks=sim.ticks, decisions=sim.decisions)
+        counts = dict(sim.team_stats, simulated_ticks=sim.ticks, decisions=sim.decisions)
+        team = {f"team_{k}": int(counts[k]) for k in TEAM_STATS}
         infos = {}
         for r in sim.robots:
-            intention = np.full((MAX_INTENTION_WAYPOINTS, 2), np.nan, np.float32)
-            if r.state is not RobotState.IDLE and len(r.intention):
-                path = r.intention
-                if len(path) > MAX_INTENTION_WAYPOINTS:  # never seen in these rooms; say so rather than hide it
-                    gymnasium.logger.warn(f"{r.name}'s path has {len(path)} waypoints; infos carry the first "
-                                          f"{MAX_INTENTION_WAYPOINTS - 1} and the selected point")  # fmt: skip
-                    path = np.vstack([path[: MAX_INTENTION_WAYPOINTS - 1], path[-1:]])
-                intention[: len(path)] = path
-            infos[r.name] = {
-                "ready": r is sim.ready,
-                "duration": r.ticks_since_decision,
-                "intention": intention,
-                "reward_terms": dict(terms[r.name]),
-                "agent_stats": dict(r.stats),
-                "team": dict(team),
-            }
+            path = r.intention if r.state is not RobotState.IDLE else r.intention[:0]
+            if len(path) > MAX_INTENTION_WAYPOINTS:  # never seen in these rooms; say so rather than hide it
+                gymnasium.logger.warn(f"{r.name}'s path has {len(path)} waypoints; infos carry the first "
+                                      f"{MAX_INTENTION_WAYPOINTS - 1} and the selected point")  # fmt: skip
+                path = np.vstack([path[: MAX_INTENTION_WAYPOINTS - 1], path[-1:]])
+            intention, length = pack_intention(path)
+            info = {"ready": r is sim.ready, "duration": r.ticks_since_decision, "intention": intention,
+                    "intention_length": length}  # fmt: skip
+            info.update((f"reward_{k}", float(terms[r.name][k])) for k in REWARD_TERMS)
+            info.update((f"agent_{k}", float(r.stats[k]) if k == "reward" else int(r.stats[k])) for k in AGENT_STATS)
+            info.update(team)
             if self._predicted:
-                infos[r.name]["intention_target"] = self._targets[r.name].copy()
+                info[INTENTION_TARGET] = self._targets[r.name].copy()
+            infos[r.name] = info
         return infos
 
     # -- extras ----------------------------------------------------------------------------------------------
@@ -288,6 +306,16 @@ class SpatialIntentionParallelEnv(ParallelEnv):
             return frame
         self._renderer.show(frame)
         return None
+
+    def __reduce__(self):
+        # A PyBullet client cannot be copied: a field-by-field copy would drive the same physics server as the
+        # original. A pickled or deep-copied env is therefore a fresh env of the same config (what vector-env
+        # constructors such as SuperSuit's concat_vec_envs need); a running episode cannot travel.
+        if not self._done:
+            raise pickle.PicklingError("this env has a running episode, which cannot be copied or pickled; copy it "
+                                       "before reset() or after the episode ends (the copy is a fresh env of the "
+                                       "same config)")  # fmt: skip
+        return (type(self), (self.config, self.render_mode))
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -7,9 +7,15 @@ import pytest
 
 import sim_env
 import sim_env.actions
+from sim_env.infos import info_keys, intention_path, reward_terms, team_stats
 from tests.conftest import random_actions
 
-INFO_KEYS = {"ready", "duration", "intention", "reward_terms", "agent_stats", "team"}
+INFO_KEYS = set(info_keys())
+
+
+def _layout_of(value):
+    """What a batching tool sees of an info value: its type, and an array's dtype and shape."""
+    return (type(value), value.dtype, value.shape) if isinstance(value, np.ndarray) else type(value)
 
 
 @pytest.fixture
@@ -39,12 +45,13 @@ def test_reset_readies_exactly_one_agent_and_the_team_decides_in_zero_tick_steps
         ready = next(a for a in env.agents if infos[a]["ready"])
         order.append(ready)
         obs, rew, term, trunc, infos = env.step(random_actions(env, rng))
-        assert infos[ready]["team"]["simulated_ticks"] == 0
+        assert team_stats(infos[ready])["simulated_ticks"] == 0
     assert order == ["lifting_0", "lifting_1", "pushing_0"]
 
 
 def test_every_step_has_every_live_agent_and_at_most_one_ready(env):
-    env.reset(seed=1)
+    _, first = env.reset(seed=1)
+    layout = {k: _layout_of(v) for k, v in first["lifting_0"].items()}
     rng = np.random.default_rng(1)
     for _ in range(60):
         agents = list(env.agents)
@@ -54,7 +61,9 @@ def test_every_step_has_every_live_agent_and_at_most_one_ready(env):
         assert sum(infos[a]["ready"] for a in agents) <= 1
         for a in agents:
             assert set(infos[a]) == INFO_KEYS
+            assert {k: _layout_of(v) for k, v in infos[a].items()} == layout  # fixed types and shapes: batchable
             assert infos[a]["intention"].shape == (64, 2) and infos[a]["intention"].dtype == np.float32
+            assert not infos[a]["intention"][infos[a]["intention_length"] :].any()  # zero padding
         if not env.agents:
             break
 
@@ -68,7 +77,7 @@ def test_rewards_are_delivered_only_when_ready(env):
         for a, r in rew.items():
             if not (infos[a]["ready"] or done):
                 assert r == 0.0
-            assert r == pytest.approx(sum(infos[a]["reward_terms"].values()))
+            assert r == pytest.approx(sum(reward_terms(infos[a]).values()))
         if done:
             break
 
@@ -116,7 +125,7 @@ def test_duration_counts_ticks_since_the_agents_decision(env):
         obs, rew, term, trunc, infos = env.step(random_actions(env, rng))
         if not env.agents:
             break
-        ticks = infos[ready_before]["team"]["simulated_ticks"]
+        ticks = team_stats(infos[ready_before])["simulated_ticks"]
         for a in env.agents:
             assert infos[a]["duration"] == ticks - last_ticks[a]
 
@@ -125,8 +134,7 @@ def test_intention_is_the_broadcast_path_ending_at_the_selected_point(env):
     env.reset(seed=7)
     ready = env.sim.ready
     obs, rew, term, trunc, infos = env.step({ready.name: 2 * 96 + 60})  # a point ahead and to the right
-    path = infos[ready.name]["intention"]
-    valid = path[~np.isnan(path).any(axis=1)]
+    valid = intention_path(infos[ready.name])
     assert len(valid) >= 2
     np.testing.assert_allclose(valid[0], ready.intention[0], atol=1e-6)
     np.testing.assert_allclose(valid[-1], ready.plan.target, atol=1e-5)
@@ -224,3 +232,24 @@ def test_memory_stays_flat_over_many_resets():
     cycle(1000)
     after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert (after - before) / 1024 < 20, f"peak RSS grew by {(after - before) / 1024:.1f} MiB over 1000 resets"
+
+
+def test_a_copied_env_is_a_fresh_env_with_its_own_physics():
+    import copy
+    import pickle
+
+    original = sim_env.parallel_env(team="lifting_1", layout="small_empty")
+    clone = pickle.loads(pickle.dumps(original))
+    deep = copy.deepcopy(original)
+    assert clone.config == original.config and deep.config == original.config
+    assert len({original.sim.world.client, clone.sim.world.client, deep.sim.world.client}) == 3
+    obs_a, _ = original.reset(seed=4)
+    obs_b, _ = clone.reset(seed=4)
+    np.testing.assert_array_equal(obs_a["lifting_0"], obs_b["lifting_0"])
+    original.step({"lifting_0": 5000})  # the copy's physics does not move with the original's
+    again, _ = clone.reset(seed=4)
+    np.testing.assert_array_equal(again["lifting_0"], obs_a["lifting_0"])
+    with pytest.raises(pickle.PicklingError, match="running episode"):
+        pickle.dumps(original)
+    for e in (original, clone, deep):
+        e.close()

@@ -25,5 +25,5 @@ def test_version_and_registration():
     import sim_env
 
     assert sim_env.__version__
-    assert "sim_env/Foraging-v1" in pettingzoo.parallel_registry
-    assert "sim_env/Rescue-v1" in pettingzoo.parallel_registry
+    assert "sim_env/Foraging-v2" in pettingzoo.parallel_registry
+    assert "sim_env/Rescue-v2" in pettingzoo.parallel_registry

@@ -7,7 +7,14 @@ import types
 
 import pettingzoo
 import pytest
-from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+)
 from pettingzoo.utils.conversions import parallel_to_aec
 
 import sim_env
@@ -56,9 +63,9 @@ def test_single_robot_team_passes_the_parallel_api():
 
 
 def test_registered_ids_make_envs():
-    env = pettingzoo.make("parallel", "sim_env/Foraging-v1", team="pushing_4", layout="small_empty")
+    env = pettingzoo.make("parallel", "sim_env/Foraging-v2", team="pushing_4", layout="small_empty")
     assert env.possible_agents == ["pushing_0", "pushing_1", "pushing_2", "pushing_3"]
-    rescue = pettingzoo.make("parallel", "sim_env/Rescue-v1", layout="large_empty")
+    rescue = pettingzoo.make("parallel", "sim_env/Rescue-v2", layout="large_empty")
     assert rescue.possible_agents[0] == "rescue_0"
     assert rescue.channel_names() == ("overhead", "agents", "agent_distance")
 
@@ -87,3 +94,14 @@ def test_state_lies_in_the_state_space_defined_before_reset(layout):
         assert space.contains(env.state())
         env.step({a: env.action_space(a).sample() for a in env.agents})  # only the ready agent's action is used
     env.close()
+
+
+@pytest.mark.parametrize(("layout", "team", "task"), CASES)
+def test_parallel_seed(layout, team, task):
+    # Infos compare equal between two seeded runs (zero-padded intentions; NaN padding never equals itself).
+    parallel_seed_test(functools.partial(sim_env.parallel_env, team=team, layout=layout, task=task), num_cycles=10)
+
+
+@pytest.mark.parametrize(("team", "task"), TEAMS)
+def test_aec_seed(team, task):
+    seed_test(functools.partial(sim_env.env, team=team, layout="small_divider", task=task), num_cycles=10)

@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from sim_env.infos import reward_terms, team_stats
 from sim_env.robots.robot import RobotState
 
 
@@ -49,12 +50,12 @@ def test_lift_carry_and_drop_into_receptacle_earns_success_plus_partial(scenario
     before = sim.receptacle_distance(robot, sim.objects.poses([k])[0, :2])
     _, rewards, *_, infos = s.act((0.36, 0.25), channel=0)
     now = sim.objects.poses([k])[0, :2]
-    carry_terms = infos[robot.name]["reward_terms"]
+    carry_terms = reward_terms(infos[robot.name])
     assert carry_terms["partial"] == pytest.approx(2.0 * (before - sim.receptacle_distance(robot, now)), abs=1e-6)
     before_drop = sim.receptacle_distance(robot, now)
     gathered_before = sim.team_stats["objects_gathered"]
     _, rewards, *_, infos = s.act((0.44, 0.44), channel=1)
-    terms = infos[robot.name]["reward_terms"]
+    terms = reward_terms(infos[robot.name])
     assert terms["success"] == 1.0
     assert terms["pointless_drop"] == 0.0
     # 1 + 2 x the distance decrease (the drop point is inside the receptacle, where the distance is ~0).
@@ -69,7 +70,7 @@ def test_drop_outside_receptacle_costs_a_quarter(scenario):
     s.act((-0.06, -0.1), channel=1)
     assert robot.carrying
     _, rewards, *_, infos = s.act((-0.05, -0.1), channel=1)  # drop in place, far from the receptacle
-    terms = infos[robot.name]["reward_terms"]
+    terms = reward_terms(infos[robot.name])
     assert not robot.carrying
     assert terms["pointless_drop"] == -0.25
     assert terms["success"] == 0.0
@@ -107,18 +108,18 @@ def test_rescue_removes_its_object_with_success_reward(scenario):
     s = scenario("rescue_1", task="rescue").place(robots=[((0.0, 0.0), 0.0)], objects=[((0.15, 0.0), 0.7)])
     _, rewards, *_, infos = s.act((0.15 + 0.012, 0.0), channel=1)
     name = s.sim.robots[0].name
-    assert infos[name]["reward_terms"]["success"] == 1.0
-    assert infos[name]["reward_terms"]["partial"] == 0.0
+    assert reward_terms(infos[name])["success"] == 1.0
+    assert reward_terms(infos[name])["partial"] == 0.0
     assert s.sim.objects.status[0] == 2
-    assert infos[name]["team"]["objects_gathered"] == 1
+    assert team_stats(infos[name])["objects_gathered"] == 1
 
 
 def test_driving_into_a_wall_is_an_obstacle_collision(scenario):
     s = scenario("pushing_1").place(robots=[((0.3, 0.0), 0.0)])
     _, rewards, *_, infos = s.act((0.56, 0.0))  # the selected point lies beyond the right wall
     name = s.sim.robots[0].name
-    assert infos[name]["reward_terms"]["obstacle_collision"] == -0.25
-    assert infos[name]["team"]["obstacle_collisions"] == 1
+    assert reward_terms(infos[name])["obstacle_collision"] == -0.25
+    assert team_stats(infos[name])["obstacle_collisions"] == 1
 
 
 def test_driving_away_from_a_wall_it_starts_against_is_not_penalised(scenario):
@@ -126,7 +127,7 @@ def test_driving_away_from_a_wall_it_starts_against_is_not_penalised(scenario):
     s = scenario("lifting_1").place(robots=[((0.5 - 0.0437, 0.0), math.pi)])
     _, rewards, *_, infos = s.act((0.1, 0.0))
     name = s.sim.robots[0].name
-    assert infos[name]["reward_terms"]["obstacle_collision"] == 0.0
+    assert reward_terms(infos[name])["obstacle_collision"] == 0.0
 
 
 def test_robot_collision_penalises_the_moving_robot(scenario):
@@ -136,7 +137,7 @@ def test_robot_collision_penalises_the_moving_robot(scenario):
     *_, infos = s.act((0.1, 0.0), robot=first)  # aim through the second robot; zero ticks pass: it is its turn
     *_, infos = s.act((0.05, 0.0), robot=second)  # the second turns in place
     for _ in range(20):
-        penalty += infos[first.name]["reward_terms"]["robot_collision"]
+        penalty += reward_terms(infos[first.name])["robot_collision"]
         if infos[first.name]["ready"]:
             break
         *_, infos = s.act(s.sim.ready.pose()[:2])
@@ -150,7 +151,7 @@ def test_touching_an_obstacle_and_a_robot_in_one_tick_is_penalised_for_both(scen
     robot = s.sim.robots[0]
     robot.controller._collision_check = lambda x, y: (True, True)  # both kinds of contact in the same tick
     *_, infos = s.act((0.2, 0.0))
-    terms, team = infos[robot.name]["reward_terms"], infos[robot.name]["team"]
+    terms, team = reward_terms(infos[robot.name]), team_stats(infos[robot.name])
     assert (terms["obstacle_collision"], terms["robot_collision"]) == (-0.25, -1.0)
     assert (team["obstacle_collisions"], team["robot_collisions"]) == (1, 1)
     assert (robot.stats["obstacle_collisions"], robot.stats["robot_collisions"]) == (1, 1)
@@ -161,9 +162,9 @@ def test_objects_pushed_into_the_receptacle_are_removed_and_counted(scenario):
     sim, robot = s.sim, s.sim.robots[0]
     _, rewards, *_, infos = s.act((0.47, 0.4))
     assert sim.objects.status[0] == 2
-    assert infos[robot.name]["team"]["objects_gathered"] == 1
-    assert infos[robot.name]["reward_terms"]["success"] == 1.0
-    assert infos[robot.name]["reward_terms"]["partial"] > 0.0
+    assert team_stats(infos[robot.name])["objects_gathered"] == 1
+    assert reward_terms(infos[robot.name])["success"] == 1.0
+    assert reward_terms(infos[robot.name])["partial"] > 0.0
 
 
 def test_objects_pushed_in_by_a_lifter_count_but_are_not_rewarded(scenario):
@@ -171,8 +172,8 @@ def test_objects_pushed_in_by_a_lifter_count_but_are_not_rewarded(scenario):
     sim, robot = s.sim, s.sim.robots[0]
     _, rewards, *_, infos = s.act((0.47, 0.4), channel=0)
     assert sim.objects.status[0] == 2
-    assert infos[robot.name]["team"]["objects_gathered"] == 1
-    assert infos[robot.name]["reward_terms"]["success"] == 0.0
+    assert team_stats(infos[robot.name])["objects_gathered"] == 1
+    assert reward_terms(infos[robot.name])["success"] == 0.0
 
 
 def test_pushers_partial_rewards_equal_looking_up_every_object(monkeypatch):
