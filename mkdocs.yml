@@ -20,6 +20,7 @@ nav:
       - The learner: learner.md
       - Recipes: recipes.md
       - Reproducing the paper: reproduction.md
+  - Ecosystem: ecosystem.md
   - Extending: extending.md
   - Benchmarks: benchmarks.md
   - Behaviour the package relies on: behaviour.md
