@@ -9,6 +9,7 @@ import pytest
 
 pytest.importorskip("torchrl")
 pytest.importorskip("supersuit")
+pytest.importorskip("ray.rllib")
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "ecosystem.md"
 SNIPPETS = re.findall(r"```python\n(.*?)```", PAGE.read_text(), flags=re.S)

@@ -1,4 +1,5 @@
-"""sim_env must stay importable without torch, the learner, or the test-only scikit-image."""
+"""sim_env must stay importable without torch, the learner, the integrations' tools (Ray, SuperSuit) or the
+test-only scikit-image; marl_agents without Ray."""
 
 import subprocess
 import sys
@@ -10,7 +11,7 @@ def test_importing_sim_env_imports_no_torch():
         "env = sim_env.parallel_env(team='lifting_2_pushing_2', layout='large_doors', intention='line')\n"
         "env.reset(seed=0)\n"
         "env.step({a: 0 for a in env.agents})\n"
-        "unwanted = ('torch', 'torchrl', 'tensordict', 'marl_agents', 'skimage', 'networkx')\n"
+        "unwanted = ('torch', 'torchrl', 'tensordict', 'marl_agents', 'skimage', 'networkx', 'ray', 'supersuit')\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in unwanted)\n"
         "print(bad)\n"
         "sys.exit(1 if bad else 0)\n"
@@ -27,3 +28,11 @@ def test_version_and_registration():
     assert sim_env.__version__
     assert "sim_env/Foraging-v2" in pettingzoo.parallel_registry
     assert "sim_env/Rescue-v2" in pettingzoo.parallel_registry
+
+
+def test_importing_marl_agents_imports_no_ray():
+    # Only the package: TorchRL itself imports Ray's replay-buffer support whenever Ray is installed.
+    code = ("import sys, marl_agents\n"
+            "sys.exit(1 if any(m.split('.')[0] == 'ray' for m in sys.modules) else 0)\n")  # fmt: skip
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
