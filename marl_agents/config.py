@@ -247,7 +247,7 @@ def from_dict(values: Mapping[str, Any]) -> TrainConfig:
 
 
 def train_config(experiment: str, **overrides: Any) -> TrainConfig:
-    """The paper's settings for ``experiment``, with ``overrides`` on top (any :class:`TrainConfig` field).
+    """The paper's settings for ``experiment``, with ``overrides`` on top (any ``TrainConfig`` field).
 
     The warm-up follows the budget: overriding ``total_decisions`` alone gives a warm-up of 1/40 of the new budget.
     """
@@ -288,7 +288,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
 
 
 def field_docs() -> dict[str, str]:
-    """Each :class:`TrainConfig` field's docstring (the string under it in the source)."""
+    """Each ``TrainConfig`` field's docstring (the string under it in the source)."""
     tree = ast.parse(inspect.getsource(TrainConfig))
     body = tree.body[0].body  # type: ignore[attr-defined]
     docs = {}

@@ -162,7 +162,7 @@ class EnvPool:
         return [self._call(k, "reset") for k in range(self.n)]
 
     def send(self, k: int, actions: dict[str, int]) -> None:
-        """Start worker k's step; :meth:`receive` collects it."""
+        """Start worker k's step; ``receive`` collects it."""
         if self._local is not None:
             self._local_result = self._local.step(actions)
         else:

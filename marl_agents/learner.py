@@ -6,14 +6,14 @@ loss_function="smooth_l1")`` with a TD(0) estimator and ``HardUpdate``.
 
 BatchNorm, deliberately (as the authors' code does): the online network is in train mode for updates, including the
 double-DQN argmax pass on s' (which updates its running statistics); the target network always normalises with its
-running statistics (see :class:`~marl_agents.networks.TargetAwareBatchNorm2d`); acting uses eval mode.
+running statistics (see ``TargetAwareBatchNorm2d``); acting uses eval mode.
 
 Discount: TorchRL's TD(0) estimator raises gamma to the power of a batch key whenever the batch holds it. The learner
-points that key at :data:`DISCOUNT_EXPONENT_KEY`, which only ``discount="smdp"`` batches carry
+points that key at ``DISCOUNT_EXPONENT_KEY``, which only ``discount="smdp"`` batches carry
 (``duration_ticks / smdp_ticks_per_step``); constant-discount batches have no such key, so the target is
 ``r + gamma * Q'`` per macro-transition, the paper's discount.
 
-Acting reads a separate copy of the online network (:meth:`TypeLearner.sync_acting` refreshes it), so an update
+Acting reads a separate copy of the online network (``TypeLearner.sync_acting`` refreshes it), so an update
 may run in a background thread while the team keeps acting (``overlap_updates``).
 """
 
@@ -225,7 +225,7 @@ class TypeLearner:
         return float(loss.detach())
 
     def target_copy_due(self) -> bool:
-        """Whether the next :meth:`step_target` copies the online network (no update may be running then)."""
+        """Whether the next ``step_target`` copies the online network (no update may be running then)."""
         return self.target_counter + 1 >= self.config.target_update_every
 
     def step_target(self) -> None:

@@ -10,7 +10,7 @@ action map, so a flat argmax is an action index in the env's (channel, row, col)
   through an exact 2 x 2 space-to-depth rearrangement, so nothing runs at 96 x 96.
 * ``fast_fullres``: the first CPU network, whose last stage runs at 96 x 96; the learner benchmark's baseline.
 
-BatchNorm layers are :class:`TargetAwareBatchNorm2d`: they behave as usual, except that when they run with a
+BatchNorm layers are ``TargetAwareBatchNorm2d``: they behave as usual, except that when they run with a
 target network's parameters (inside TorchRL's functional ``DQNLoss``) they normalise with the running statistics, so
 the target network is effectively in eval mode, as in the reference.
 """
@@ -146,7 +146,7 @@ def space_to_depth(x: torch.Tensor) -> torch.Tensor:
 
 
 class SpaceToDepthConv2d(nn.Conv2d):
-    """A 1x1 convolution of :func:`space_to_depth`'s output whose weights keep ``pixel_unshuffle``'s (c, dy, dx)
+    """A 1x1 convolution of ``space_to_depth``'s output whose weights keep ``pixel_unshuffle``'s (c, dy, dx)
     channel order, so its parameters, initialisation and function are those of a 1x1 convolution after
     ``pixel_unshuffle``."""
 
@@ -166,13 +166,13 @@ def depth_to_space(x: torch.Tensor) -> torch.Tensor:
 class FastFCN(nn.Module):
     """The CPU network: a small ResNet U-Net between 48 x 48 and 12 x 12, pixel-exact through space-to-depth.
 
-    The 96 x 96 input is rearranged losslessly into 48 x 48 x 4C (:func:`space_to_depth`: each 2 x 2 block's pixels as
+    The 96 x 96 input is rearranged losslessly into 48 x 48 x 4C (``space_to_depth``: each 2 x 2 block's pixels as
     channels) and mixed by a 1x1 convolution; stride-2 basic blocks go down to 24 x 24 x 2w and 12 x 12 x 4w. The
     decoder adds a 1x1 lateral of each encoder feature to the bilinearly upsampled coarser one (feature-pyramid
     style, no concatenation at the finer scales), sees the rearranged input again at 48 x 48, and predicts each
-    2 x 2 block's four Q-values per action channel, put back in place by :func:`depth_to_space`. So every output pixel
+    2 x 2 block's four Q-values per action channel, put back in place by ``depth_to_space``. So every output pixel
     is computed from its own input pixel's values, as in a full-resolution head, with no work at 96 x 96: on a CPU
-    a batch-32 update costs about a quarter of :class:`FullResolutionFCN`'s (``nox -s bench_learner``).
+    a batch-32 update costs about a quarter of ``FullResolutionFCN``'s (``nox -s bench_learner``).
     """
 
     lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself

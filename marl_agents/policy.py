@@ -1,4 +1,4 @@
-"""The team's policy: one :class:`~marl_agents.learner.TypeLearner` per robot type, epsilon-greedy acting.
+"""The team's policy: one ``TypeLearner`` per robot type, epsilon-greedy acting.
 
 States are what the learners store and read: the env's observation, plus, for predicted-intention experiments, the
 env's ground-truth intention map appended as the last channel (the DQN always trains on the ground truth; acting

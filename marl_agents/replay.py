@@ -7,7 +7,7 @@ array between a transition's next state and the following one's state); compress
 bookkeeping it would take to share. The storage compresses only top-level tensors, so transitions are stored with
 flattened keys (``"next.observation"``) and unflattened when sampled.
 
-Checkpoints use :func:`export_buffer` / :func:`import_buffer`: plain tensors and numbers, loadable with
+Checkpoints use ``export_buffer`` / ``import_buffer``: plain tensors and numbers, loadable with
 ``torch.load(weights_only=True)`` (TorchRL's own ``dumps`` writes a pickle and one folder per item).
 """
 
@@ -129,7 +129,7 @@ def export_buffer(buffer: TensorDictReplayBuffer) -> dict:
 
 
 def import_buffer(buffer: TensorDictReplayBuffer, exported: dict) -> None:
-    """Refill an empty buffer from :func:`export_buffer`'s output, slots and write cursor included."""
+    """Refill an empty buffer from ``export_buffer``'s output, slots and write cursor included."""
     if len(buffer):
         raise ValueError("import_buffer needs an empty buffer")
     decompressor = zstandard.ZstdDecompressor()

@@ -6,7 +6,7 @@
 
 The paper's schedule comes from the experiment name; any config key can be overridden as key=value (values are
 read as YAML; env keywords as env.<name>=...). Ctrl-C saves a checkpoint and stops; --resume continues exactly.
-The loop is :class:`marl_agents.trainer.Trainer`. This module imports PyTorch only once a run starts, so --help is
+The loop is ``marl_agents.trainer.Trainer``. This module imports PyTorch only once a run starts, so --help is
 instant.
 """
 

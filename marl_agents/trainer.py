@@ -218,7 +218,7 @@ class Trainer:
     def train(self) -> Path:
         """Run to the end of the budget; returns the final policy snapshot's path.
 
-        Ctrl-C stops the loop after the current step, saves a checkpoint and raises :class:`TrainingInterrupted`.
+        Ctrl-C stops the loop after the current step, saves a checkpoint and raises ``TrainingInterrupted``.
         """
         cfg = self.config
         start_time, start_step = time.perf_counter(), self.step

@@ -1,7 +1,7 @@
 """Macro-transitions from the env's decision events.
 
 The env steps one decision event at a time; an agent's action lasts until its next decision, and what it earns in
-between (other agents' turns included) is delivered then. :class:`MacroTransitionStitcher` keeps each agent's open
+between (other agents' turns included) is delivered then. ``MacroTransitionStitcher`` keeps each agent's open
 transition (state, action) and closes it at the agent's next decision or at episode end:
 
 ``(state at a decision, action, reward summed until the next decision, next state, terminated, truncated, duration)``
@@ -37,7 +37,7 @@ class _Open:
 class MacroTransitionStitcher:
     """Turns one env's step results into per-agent macro-transitions.
 
-    Call :meth:`opened` after choosing an agent's action and :meth:`step` with every env step's result. With
+    Call ``opened`` after choosing an agent's action and ``step`` with every env step's result. With
     ``bootstrap_truncation=False`` (the reference's behaviour) a truncated episode's last transitions are terminal;
     with ``True`` they bootstrap from the final state.
     """

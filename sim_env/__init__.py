@@ -43,9 +43,9 @@ def parallel_env(experiment: str | None = None, *, render_mode: str | None = Non
 
 
 def env_config(experiment: str | None = None, **kwargs: Any) -> EnvConfig:
-    """The validated :class:`EnvConfig` that :func:`parallel_env` would build, without building anything.
+    """The validated ``EnvConfig`` that ``parallel_env`` would build, without building anything.
 
-    Raises a :class:`SimEnvError` (a ``ValueError`` or ``TypeError``) naming the bad keyword or value.
+    Raises a ``SimEnvError`` (a ``ValueError`` or ``TypeError``) naming the bad keyword or value.
     """
     settings: dict[str, Any] = {}
     if experiment is not None:
@@ -56,13 +56,13 @@ def env_config(experiment: str | None = None, **kwargs: Any) -> EnvConfig:
 
 
 def experiments() -> tuple[str, ...]:
-    """The paper's 91 experiment names (``<team>-<layout>-<variant>``), each accepted by :func:`parallel_env`."""
+    """The paper's 91 experiment names (``<team>-<layout>-<variant>``), each accepted by ``parallel_env``."""
     return experiment_names()
 
 
 def env(experiment: str | None = None, **kwargs: Any):
-    """The turn-based (AEC) view of :func:`parallel_env`: ``agent_selection`` is always the ready agent, so every
-    action a turn-based learner takes is the one the env executes (:class:`TurnBasedAECEnv`)."""
+    """The turn-based (AEC) view of ``parallel_env``: ``agent_selection`` is always the ready agent, so every
+    action a turn-based learner takes is the one the env executes (``TurnBasedAECEnv``)."""
     return TurnBasedAECEnv(parallel_env(experiment, **kwargs))
 
 

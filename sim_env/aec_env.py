@@ -22,7 +22,7 @@ from sim_env.pettingzoo_env import SpatialIntentionParallelEnv
 
 
 class TurnBasedAECEnv(AECEnv):
-    """An AECEnv over :class:`SpatialIntentionParallelEnv` whose ``agent_selection`` is the ready agent."""
+    """An AECEnv over ``SpatialIntentionParallelEnv`` whose ``agent_selection`` is the ready agent."""
 
     def __init__(self, parallel: SpatialIntentionParallelEnv):
         super().__init__()

@@ -165,7 +165,7 @@ def make_reward_weights(values: Mapping[str, float]) -> RewardWeights:
 
 
 def make_config(**kwargs) -> EnvConfig:
-    """Build an :class:`EnvConfig`, rejecting unknown keys with the list of valid ones."""
+    """Build an ``EnvConfig``, rejecting unknown keys with the list of valid ones."""
     valid = [f.name for f in dataclasses.fields(EnvConfig)]
     for key in kwargs:
         if key not in valid:

@@ -319,7 +319,7 @@ class Simulation:
         return float(self.distance_decreases(robot, np.asarray(before)[None], np.asarray(after)[None])[0])
 
     def distance_decreases(self, robot: Robot, before: np.ndarray, after: np.ndarray) -> np.ndarray:
-        """Vectorised :meth:`distance_decrease` over (n, 2) start and end points."""
+        """Vectorised ``distance_decrease`` over (n, 2) start and end points."""
         if not self.has_receptacle or not robot.type.earns_partial_rewards:
             return np.zeros(len(before))
         planner = self.planner_for(robot)

@@ -1,6 +1,6 @@
 """The exception hierarchy of sim_env.
 
-Every error a user can trigger is a subclass of :class:`SimEnvError` and of the builtin type a caller would expect
+Every error a user can trigger is a subclass of ``SimEnvError`` and of the builtin type a caller would expect
 (``ValueError`` or ``TypeError``), so ``except ValueError`` keeps working while ``except SimEnvError`` catches
 everything raised on purpose by this package.
 """

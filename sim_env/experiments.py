@@ -56,7 +56,7 @@ def experiment_names() -> tuple[str, ...]:
 
 
 def experiment_settings(name: str) -> dict:
-    """Keyword arguments of :func:`sim_env.parallel_env` for an experiment name, plus ``variant``."""
+    """Keyword arguments of ``sim_env.parallel_env`` for an experiment name, plus ``variant``."""
     if not isinstance(name, str) or name not in _NAMES:
         m = EXPERIMENT_PATTERN.match(name) if isinstance(name, str) else None
         note = "" if m else "experiment names look like '<team>-<layout>-<variant>'"

@@ -1,7 +1,7 @@
 """Per-agent infos: flat, fixed keys of fixed types and shapes, so that batching tools (TorchRL, PettingZoo's seed
 tests, vector envs) take them as they are; accessors give back the grouped views.
 
-Every step, ``infos[agent]`` holds exactly :func:`info_keys` (``intention_target`` only with
+Every step, ``infos[agent]`` holds exactly ``info_keys`` (``intention_target`` only with
 ``predicted_intention=True``):
 
 | key | type | meaning |

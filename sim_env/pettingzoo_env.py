@@ -1,4 +1,4 @@
-"""The PettingZoo ParallelEnv adapter over :class:`~sim_env.core.Simulation`.
+"""The PettingZoo ParallelEnv adapter over ``Simulation``.
 
 ## Description
 A team of mobile manipulators (lifting, pushing, throwing or rescue robots) in one of six rooms either forages
@@ -158,7 +158,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
     # -- episode ---------------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode. ``seed``: a non-negative integer (or None to continue the current seed's stream).
-        ``options``: this env takes none; a non-empty mapping is ignored with an :class:`IgnoredOptionsWarning`."""
+        ``options``: this env takes none; a non-empty mapping is ignored with an ``IgnoredOptionsWarning``."""
         if seed is not None and (isinstance(seed, bool | np.bool_) or not isinstance(seed, numbers.Integral)
                                  or seed < 0):  # fmt: skip
             raise InvalidArgumentError(f"reset seed must be a non-negative integer or None, got {seed!r}")
@@ -186,7 +186,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         ``actions``: agent name to an integer index of its ``Discrete`` space; the ready agent's is required, busy
         agents' are ignored and may be omitted. Returns ``(observations, rewards, terminations, truncations, infos)``
         with every live agent in each; a reward is what the agent earned since its previous decision, delivered when
-        it is ready again. ``infos``: see :mod:`sim_env.infos`.
+        it is ready again. ``infos``: see ``sim_env.infos``.
         """
         if self._done:
             raise EpisodeOverError("step() called after the episode ended; call reset() first")

@@ -11,7 +11,7 @@ T = TypeVar("T")
 
 
 class Registry(Generic[T]):
-    """Maps names to registered objects; ``registry[name]`` raises :class:`UnknownNameError` for unknown names."""
+    """Maps names to registered objects; ``registry[name]`` raises ``UnknownNameError`` for unknown names."""
 
     def __init__(self, kind: str):
         self.kind = kind

@@ -132,3 +132,12 @@ def test_no_file_cites_the_private_reference_document():
     found = [f"{path.relative_to(ROOT)}: {mention!r}" for path, text in _repository_texts()
              for mention in PRIVATE_MENTIONS if mention in text]  # fmt: skip
     assert not found, found
+
+
+def test_docstrings_use_markdown_not_sphinx_roles():
+    # The API pages render docstrings as Markdown (mkdocstrings), where :class:`X` shows as literal text.
+    role = re.compile(r":(?:class|func|meth|mod|data|attr|exc):`")
+    sources = [p for d in ("sim_env", "marl_agents") for p in sorted((ROOT / d).rglob("*.py"))]
+    found = [f"{p.relative_to(ROOT)}:{i + 1}" for p in sources
+             for i, line in enumerate(p.read_text().splitlines()) if role.search(line)]  # fmt: skip
+    assert not found, f"Sphinx roles do not render on the API pages; use backticks: {found}"

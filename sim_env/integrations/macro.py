@@ -1,7 +1,7 @@
 """The macro-transition rule shared by the adapters, on plain arrays: only agents that acted get transitions.
 
 In this env one agent decides per step; the others' actions are ignored. A learner that stores a transition for every
-agent at every step trains on actions that never happened. :class:`SlotStitcher` keeps one open transition per slot
+agent at every step trains on actions that never happened. ``SlotStitcher`` keeps one open transition per slot
 (an agent, or an (env, agent) pair of a vector env): it opens when the slot is ready and acts, adds the slot's rewards
 while it executes, and closes at the slot's next decision or at the episode's end with
 

@@ -13,7 +13,7 @@ every step, so every agent would "act" at every step and RLlib would train on th
 
 ``env_config``: ``experiment`` (optional, a paper experiment name), ``channels_last`` (default False: observations
 are this env's channel-first ``(C, 96, 96)``; True gives ``(96, 96, C)``, the layout RLlib's default CNN encoders
-read) plus any :func:`sim_env.parallel_env` keyword. Infos are this env's flat infos (``sim_env.infos``).
+read) plus any ``sim_env.parallel_env`` keyword. Infos are this env's flat infos (``sim_env.infos``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from sim_env.errors import InvalidActionError, ResetNeededError
 
 
 class RLlibMultiAgentEnv(MultiAgentEnv):
-    """:func:`sim_env.parallel_env` for RLlib: each step's observations hold only the agent that decides next
+    """``sim_env.parallel_env`` for RLlib: each step's observations hold only the agent that decides next
     (every agent's final observation at the episode's end)."""
 
     def __init__(self, config: Mapping[str, Any] | None = None):

@@ -8,7 +8,7 @@
 
 SuperSuit's ``pettingzoo_env_to_vec_env_v1`` gives every slot a transition at every step, but the env executes only
 the ready agent's action (``venv.ready``): a learner that trains on every slot's transition trains on actions that
-never happened. :class:`ReadyTransitionsVecEnv` keeps SuperSuit's stepping and adds, step by step, the
+never happened. ``ReadyTransitionsVecEnv`` keeps SuperSuit's stepping and adds, step by step, the
 macro-transitions of the slots that acted (``sim_env.integrations.macro``). Mixed teams get SuperSuit's
 ``pad_action_space_v0`` (a pushing robot has one action channel, the others two); a padded action beyond a slot's
 space is executed as action 0 by SuperSuit, and the transition records the executed action. Mask the padded part with
@@ -40,7 +40,7 @@ class _KeepFinalInfos(BaseParallelWrapper):
 
 
 class ReadyTransitionsVecEnv:
-    """A SuperSuit vector env of sim_env (gymnasium-style) plus :attr:`transitions` and :attr:`ready`."""
+    """A SuperSuit vector env of sim_env (gymnasium-style) plus ``transitions`` and ``ready``."""
 
     def __init__(self, venv: Any, action_counts: list[int], bootstrap_truncation: bool = False):
         self.venv = venv
@@ -51,9 +51,9 @@ class ReadyTransitionsVecEnv:
         self._stitcher = SlotStitcher(self.num_envs, bootstrap_truncation)
         self._observations: np.ndarray | None = None
         self.ready = np.zeros(self.num_envs, bool)
-        """The slots whose action the next :meth:`step` executes."""
+        """The slots whose action the next ``step`` executes."""
         self.transitions = ClosedTransitions()
-        """The macro-transitions closed by the last :meth:`step` (``slot`` says whose)."""
+        """The macro-transitions closed by the last ``step`` (``slot`` says whose)."""
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         observations, infos = self.venv.reset(seed=seed, options=options)
@@ -89,7 +89,7 @@ def _ready(infos: list[dict]) -> np.ndarray:
 
 def vector_env(experiment: str | None = None, *, num_envs: int = 1, bootstrap_truncation: bool = False,
                **kwargs: Any) -> ReadyTransitionsVecEnv:  # fmt: skip
-    """``num_envs`` copies of :func:`sim_env.parallel_env` (same arguments) as one SuperSuit vector env of
+    """``num_envs`` copies of ``sim_env.parallel_env`` (same arguments) as one SuperSuit vector env of
     ``num_envs * n_agents`` slots (env-major, agents in ``possible_agents`` order), in this process."""
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise sim_env.InvalidArgumentError(f"num_envs must be a positive integer, got {num_envs!r}")

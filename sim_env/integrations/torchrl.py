@@ -6,8 +6,8 @@
 >>> transitions = MacroTransitions(env)(rollout)            # only the ready agents' actions, as single-agent rows
 
 Every agent's action sits in the rollout at every step, but the env executes only the ready agent's
-(``rollout[group, "info", "ready"]``, see :func:`ready_mask`); a learner that trains on every row trains on actions
-that never happened. :class:`MacroTransitions` turns rollouts into macro-transitions (observation at a decision,
+(``rollout[group, "info", "ready"]``, see ``ready_mask``); a learner that trains on every row trains on actions
+that never happened. ``MacroTransitions`` turns rollouts into macro-transitions (observation at a decision,
 action, reward summed until the agent's next decision, next observation, done flags, duration in ticks) with the keys
 TorchRL's losses read (``observation``, ``action``, ``("next", "reward")``, ``("next", "done")`` ...), keeping open
 transitions across collector batches.
@@ -27,7 +27,7 @@ from sim_env.integrations.macro import SlotStitcher
 
 
 def torchrl_env(experiment: str | None = None, *, device: str | torch.device = "cpu", **kwargs: Any):
-    """A TorchRL ``PettingZooWrapper`` around :func:`sim_env.parallel_env` (same arguments), grouped by robot type,
+    """A TorchRL ``PettingZooWrapper`` around ``sim_env.parallel_env`` (same arguments), grouped by robot type,
     with categorical actions. Infos land in ``(group, "info", key)``."""
     env = sim_env.parallel_env(experiment, **kwargs)
     return PettingZooWrapper(env=env, categorical_actions=True, device=device)
@@ -39,7 +39,7 @@ def ready_mask(td: TensorDictBase, group: str) -> torch.Tensor:
 
 
 class MacroTransitions:
-    """Rollouts of a :func:`torchrl_env` (time-major ``[T]``, or ``[B, T]`` for B envs) to macro-transitions.
+    """Rollouts of a ``torchrl_env`` (time-major ``[T]``, or ``[B, T]`` for B envs) to macro-transitions.
 
     Call it on consecutive rollouts or collector batches of the same envs, in order: transitions still open at the
     end of a batch close in a later one. Returns a TensorDict ``[N]`` with ``observation``, ``action``, ``agent``

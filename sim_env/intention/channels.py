@@ -56,7 +56,7 @@ class IntentionInputs:
         return tuple(names)
 
     def maps(self, senders: Sequence[Sender], grid: MapGrid) -> list[np.ndarray]:
-        """The global-frame maps, in :meth:`names` order; ``senders`` are the other agents, closest first."""
+        """The global-frame maps, in ``names`` order; ``senders`` are the other agents, closest first."""
         active = [s for s in senders if s.path is not None]
         layers = []
         if self.history:

@@ -1,6 +1,6 @@
 """Intention encodings (docs/behaviour.md#intention-encodings): pure functions of (paths, grid) -> global float32 maps.
 
-The maps are drawn in the global frame of a :class:`~sim_env.mapping.grid.MapGrid` and cropped like every other
+The maps are drawn in the global frame of a ``MapGrid`` and cropped like every other
 channel. ``thickness`` follows the reference: lines are grey-dilated by a disk of radius ``thickness - 1`` (the
 default 2 gives the 3 x 3 plus shape, so lines come out 3 px wide).
 """

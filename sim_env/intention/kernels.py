@@ -54,7 +54,7 @@ def draw_path(image, pixels, values_at_vertices, constant, use_constant):
 
 @njit(cache=True, nogil=True)
 def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre):
-    """Max-combine one world path (K, 2) float64 into ``image``: :func:`draw_path` of its cells and ramp values.
+    """Max-combine one world path (K, 2) float64 into ``image``: ``draw_path`` of its cells and ramp values.
 
     A vertex's cell is ``MapGrid.world_to_pixel``'s (clipped to the image) and its value 1 minus ``scale`` times
     the path length up to it, with the same floating-point operations as the numpy formulation (norms as square

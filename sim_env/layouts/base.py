@@ -43,7 +43,7 @@ class Corner:
         return [apex + local for local in self.local_pieces()]
 
     def local_pieces(self) -> list[np.ndarray]:
-        """:meth:`pieces` relative to the apex: the same four shapes (one per ``inward``) in every room."""
+        """``pieces`` relative to the apex: the same four shapes (one per ``inward``) in every room."""
         r = CORNER_SIDE
         angles = np.deg2rad([180.0, 210.0, 240.0, 270.0])
         # Arc around (r, r) in the local frame where the free quadrant is +x, +y.

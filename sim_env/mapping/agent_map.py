@@ -1,7 +1,7 @@
 """Each robot's own map: what it has seen (overhead classes, obstacle occupancy) and the planner built on it.
 
-With ``partial_observations=False`` every robot's map is the ground truth (:class:`GroundTruthMap`); otherwise it is
-filled from the robot's own camera (:class:`CameraMap`, docs/behaviour.md#camera-and-maps). Both answer the same
+With ``partial_observations=False`` every robot's map is the ground truth (``GroundTruthMap``); otherwise it is
+filled from the robot's own camera (``CameraMap``, docs/behaviour.md#camera-and-maps). Both answer the same
 questions, so movement, partial rewards and observations do not care which one they use.
 """
 

@@ -1,7 +1,7 @@
 """The Bresenham walk of ``skimage.draw.line`` as compiled steps (numba), shared by the kernels that follow lines.
 
 A walk visits ``line_start``'s cell, then ``line_step``'s, ``dc`` times in all, then ends exactly at (r1, c1), as
-skimage does. Along a steep line the walk swaps rows and columns: :func:`line_cell` turns its state into (row, col).
+skimage does. Along a steep line the walk swaps rows and columns: ``line_cell`` turns its state into (row, col).
 """
 
 from __future__ import annotations

@@ -62,7 +62,7 @@ class CameraSpec:
 
     @cached_property
     def flat_tangents(self) -> tuple[np.ndarray, np.ndarray]:
-        """:attr:`tangents` flattened (row-major, as PyBullet returns images), float32."""
+        """``tangents`` flattened (row-major, as PyBullet returns images), float32."""
         tu, tv = self.tangents
         return tu.ravel().astype(np.float32), tv.ravel().astype(np.float32)
 

@@ -83,7 +83,7 @@ def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_v
 
 @njit(cache=True, nogil=True)
 def points_to_cells(points, rows, cols, ppm):
-    """Flat map cells (N,) of world points (N, 2): :meth:`MapGrid.world_to_pixel` (float64 arithmetic, clipped to
+    """Flat map cells (N,) of world points (N, 2): ``MapGrid.world_to_pixel`` (float64 arithmetic, clipped to
     the array) in one pass, without its numpy temporaries."""
     half_rows = rows / 2
     half_cols = cols / 2

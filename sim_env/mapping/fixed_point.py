@@ -1,5 +1,5 @@
 """Fixed-point OpenCV coordinates of world shapes, compiled (numba): the one implementation behind
-:func:`~sim_env.mapping.raster.to_cv_points` and :func:`~sim_env.mapping.raster.to_cv_fill_points`, and the camera's
+``to_cv_points`` and ``to_cv_fill_points``, and the camera's
 moving shapes. Many shapes cost one call, which matters on the per-step drawing paths; tests hold the kernels to the
 numpy formulation, ``rint((xy * (ppm, -ppm) + centre offset) * 2**shift)`` nudged toward each vertex mean.
 """

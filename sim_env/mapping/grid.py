@@ -61,7 +61,7 @@ class MapGrid:
         return np.minimum(np.maximum(i, 0), rows - 1)[()], np.minimum(np.maximum(j, 0), cols - 1)[()]
 
     def cell(self, xy: tuple[float, float]) -> tuple[int, int]:
-        """:meth:`world_to_pixel` of one (x, y) pair as Python ints, without numpy (for per-call hot paths)."""
+        """``world_to_pixel`` of one (x, y) pair as Python ints, without numpy (for per-call hot paths)."""
         rows, cols = self.shape
         ppm = self.pixels_per_metre
         i = min(max(math.floor(rows / 2 - xy[1] * ppm), 0), rows - 1)

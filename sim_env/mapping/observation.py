@@ -1,11 +1,11 @@
 """Per-agent observations: global channel maps cropped into egocentric 96 x 96 stacks with one affine warp.
 
-Channel order is declared once, by name (:func:`channel_names`). Values (docs/behaviour.md#observation-channels):
+Channel order is declared once, by name (``channel_names``). Values (docs/behaviour.md#observation-channels):
 - ``overhead``: 0 unknown, 1/8 floor, 2/8 obstacle, 3/8 receptacle, 4/8 object, (5 + g)/8 a robot of group g;
 - ``agents``: robot footprints, 1.0 (0.5 for a lifting robot that is not carrying; carrying extends the footprint);
 - ``receptacle_distance``: 0.25 x shortest-path metres to the receptacle, minus the crop's minimum (foraging only);
 - ``agent_distance``: 0.25 x shortest-path metres from the agent, minus the crop's minimum;
-- then the intention inputs of :class:`~sim_env.intention.channels.IntentionInputs`: ``history``, ``intention``
+- then the intention inputs of ``IntentionInputs``: ``history``, ``intention``
   and the baseline ``intention_slot_*`` channels (values in [0, 1], the non-spatial ones in [-1, 1]).
 """
 

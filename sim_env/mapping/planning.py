@@ -37,7 +37,7 @@ class NoFreeSpaceError(SimEnvError, RuntimeError):
 
 @lru_cache(maxsize=16)
 def disk_kernel(radius_px: int) -> np.ndarray:
-    """Euclidean disk structuring element (:func:`~sim_env.mapping.grid.disk`) as a read-only uint8 array for cv2."""
+    """Euclidean disk structuring element (``disk``) as a read-only uint8 array for cv2."""
     kernel = disk(radius_px)
     kernel.setflags(write=False)
     return kernel
@@ -174,7 +174,7 @@ class PathPlanner:
         return self._nearest_of(i, j)
 
     def snap_many(self, xy: XY) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`snap`: (i, j) index arrays of the nearest free cells of points (..., 2)."""
+        """Vectorised ``snap``: (i, j) index arrays of the nearest free cells of points (..., 2)."""
         i, j = self.grid.world_to_pixel(xy)
         if np.all(self._free[i, j]):  # no transform needed
             return i, j

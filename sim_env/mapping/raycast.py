@@ -5,12 +5,12 @@ robots 0.07 m), so what a camera pixel sees is decided in the vertical plane of 
 a polar grid around the camera (azimuth x range, fixed relative to the robot, so all geometry is precomputed);
 along each azimuth a sample is seen when some ray of the camera's frustum passes above everything nearer and meets
 it: the rays between the largest elevation angle of the nearer samples and this sample's own top. The seen samples
-become the points of a :class:`~sim_env.mapping.camera.LayeredCapture`, with the rendered camera's classes; a test
+become the points of a ``LayeredCapture``, with the rendered camera's classes; a test
 holds the resulting maps against the rendered path on every layout.
 
 This module prepares the scene (a fine raster of the static layout with the moving shapes drawn in, and the exact
 outline edges) and the tables of the polar grid; the per-sample loops run compiled in
-:mod:`sim_env.mapping.viewshed`.
+``sim_env.mapping.viewshed``.
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ _BACKPACK_CIRCLE = [(BACKPACK_OFFSET + BACKPACK_RADIUS * math.cos(a), BACKPACK_R
 
 
 class RaycastCamera:
-    """Produces captures equivalent to :class:`~sim_env.mapping.camera.RenderedCamera` from the scene's geometry."""
+    """Produces captures equivalent to ``RenderedCamera`` from the scene's geometry."""
 
     def __init__(self, spec: CameraSpec, pixels_per_metre: int):
         self.spec = spec

@@ -2,7 +2,7 @@
 
 One capture visits about 68 000 polar samples; as numpy array passes that costs some twenty temporaries of that size,
 so the sweep runs here as one loop per azimuth instead. The semantics are those of
-:mod:`sim_env.mapping.raycast`'s module docstring; the kernels only decide *what* is seen and where the faces are.
+``sim_env.mapping.raycast``'s module docstring; the kernels only decide *what* is seen and where the faces are.
 
 ``cache=True`` keeps the compiled code next to this file (or in numba's user cache when that is read-only), so only
 the first process on a machine pays the compilation.
@@ -276,7 +276,7 @@ def assemble_points(ex, ey, cos_h, sin_h, az_x, az_y, ranges, k_seen, m_seen, se
 @njit(cache=True, nogil=True)
 def moving_shapes(vertices, sizes, pixels_per_metre, rows, cols, shift):
     """Everything a capture needs of its moving polygons (back to back in ``vertices`` (N, 2) world metres, ``sizes``
-    (P,) vertices each), in one call: their fixed-point fill points and restore boxes (:func:`fixed_point.fill_points`)
+    (P,) vertices each), in one call: their fixed-point fill points and restore boxes (``fixed_point.fill_points``)
     and their outline edges (N, 2, 2), each polygon's vertex k to k + 1, as ``raycast.polygons_edges`` lists them.
     """
     points, boxes = fill_points(vertices, sizes, pixels_per_metre, rows, cols, shift)

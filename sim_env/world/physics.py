@@ -95,7 +95,7 @@ class World:
         return p.createMultiBody(mass, col, vis, center, yaw_quaternion(yaw), physicsClientId=cid)
 
     def _floor(self, half: tuple[float, float, float], visible_half: tuple[float, float]) -> int:
-        """The floor: a deep box for contacts, drawn as its top face only, in tiles (see :mod:`.meshes`).
+        """The floor: a deep box for contacts, drawn as its top face only, in tiles (see ``.meshes``).
 
         Cameras only ever see the top face, but TinyRenderer rasterises every triangle it is given; the box's
         other ten cost about 2 ms of a 16 ms render and never change a depth or segmentation pixel.
