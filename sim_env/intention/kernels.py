@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from sim_env.jit import kernel
 from sim_env.mapping.bresenham import line_cell, line_start, line_step
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _write(image, r, c, value):
     v = min(max(value, 0.0), 1.0)
     v32 = np.float32(v)
@@ -22,7 +22,7 @@ def _write(image, r, c, value):
         image[r, c] = v32
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def draw_path(image, pixels, values_at_vertices, constant, use_constant):
     """Max-combine one path into ``image`` (float32, (rows, cols)).
 
@@ -52,7 +52,7 @@ def draw_path(image, pixels, values_at_vertices, constant, use_constant):
             _write(image, r1, c1, constant if use_constant else stop)
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre):
     """Max-combine one world path (K, 2) float64 into ``image``: ``draw_path`` of its cells and ramp values.
 
@@ -83,7 +83,7 @@ def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre)
     return pixels[:, 0].min(), pixels[:, 0].max(), pixels[:, 1].min(), pixels[:, 1].max()
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def nearest_segment(path, px, py):
     """Index k of the segment (path[k], path[k + 1]) of a (K >= 2, 2) float64 path closest to (px, py); later
     segments win ties. The same floating-point operations as the numpy formulation of ``broadcast``."""

@@ -6,10 +6,10 @@ skimage does. Along a steep line the walk swaps rows and columns: ``line_cell`` 
 
 from __future__ import annotations
 
-from numba import njit
+from sim_env.jit import kernel
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def line_start(r0, c0, r1, c1):
     """The walk's state (r, c, d) and constants (dr, dc, sr, sc, steep) from (r0, c0) towards (r1, c1)."""
     dr, dc = abs(r1 - r0), abs(c1 - c0)
@@ -24,7 +24,7 @@ def line_start(r0, c0, r1, c1):
     return r, c, 2 * dr - dc, dr, dc, sr, sc, steep
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def line_step(r, c, d, dr, dc, sr, sc):
     """The next state (r, c, d) along the major axis."""
     while d >= 0:
@@ -33,7 +33,7 @@ def line_step(r, c, d, dr, dc, sr, sc):
     return r, c + sc, d + 2 * dr
 
 
-@njit(cache=True, nogil=True, inline="always")
+@kernel(inline="always")
 def line_cell(r, c, steep):
     """(row, col) of the walk's current cell."""
     return (c, r) if steep else (r, c)

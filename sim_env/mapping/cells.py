@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from sim_env.jit import kernel
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_values, class_obstacle, rows, cols,
                 ppm):  # fmt: skip
     """(cells, values, obstacle) of the highest point per map cell of a rendered frame.
@@ -81,7 +82,7 @@ def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_v
     return cells, values, obstacle
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def points_to_cells(points, rows, cols, ppm):
     """Flat map cells (N,) of world points (N, 2): ``MapGrid.world_to_pixel`` (float64 arithmetic, clipped to
     the array) in one pass, without its numpy temporaries."""

@@ -7,10 +7,11 @@ numpy formulation, ``rint((xy * (ppm, -ppm) + centre offset) * 2**shift)`` nudge
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from sim_env.jit import kernel
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def cv_point(x, y, pixels_per_metre, rows, cols, shift):
     """One world point in OpenCV fixed point: (col, row) in 1 / 2**shift pixels, pixel centres at integers."""
     scale = float(1 << shift)
@@ -19,7 +20,7 @@ def cv_point(x, y, pixels_per_metre, rows, cols, shift):
     return column, row
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def cv_points(xy, pixels_per_metre, rows, cols, shift):
     """World points (N, 2) in OpenCV fixed point: (N, 2) int32."""
     points = np.empty((len(xy), 2), np.int32)
@@ -28,7 +29,7 @@ def cv_points(xy, pixels_per_metre, rows, cols, shift):
     return points
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def fill_points(vertices, sizes, pixels_per_metre, rows, cols, shift):
     """The fill points of polygons back to back in ``vertices`` (N, 2) world metres, ``sizes`` (P,) vertices
     each: (N, 2) int32, each coordinate nudged one step toward its polygon's vertex mean. Also the pixel boxes

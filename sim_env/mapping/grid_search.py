@@ -18,14 +18,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from sim_env.jit import kernel
 from sim_env.mapping.bresenham import line_cell, line_start, line_step
 
 NO_PREDECESSOR = -9999  # as scipy marks the source and unreachable cells
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def grid_shortest_paths(free: np.ndarray, source_i: int, source_j: int) -> tuple[np.ndarray, np.ndarray]:
     """Distances (h, w) float64 in pixels from a free source cell, and predecessors (h * w,) int32 flat indices.
 
@@ -89,7 +89,7 @@ def grid_shortest_paths(free: np.ndarray, source_i: int, source_j: int) -> tuple
     return out_dist, out_pred
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def line_is_free(free: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
     """Whether every cell of ``skimage.draw.line(r0, c0, r1, c1)`` is free: the same Bresenham walk, without
     allocating its coordinates. Both ends must lie inside ``free``."""
@@ -102,7 +102,7 @@ def line_is_free(free: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
     return bool(free[r1, c1])
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def predecessor_path(predecessors: np.ndarray, target: int, width: int, row0: int, col0: int) -> np.ndarray:
     """The cells (K, 2) (row, col) from the search's source to flat cell ``target`` of a (?, width) region whose
     first cell is (row0, col0), following ``predecessors`` back from the target (source first)."""

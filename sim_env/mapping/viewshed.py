@@ -4,8 +4,8 @@ One capture visits about 68 000 polar samples; as numpy array passes that costs 
 so the sweep runs here as one loop per azimuth instead. The semantics are those of
 ``sim_env.mapping.raycast``'s module docstring; the kernels only decide *what* is seen and where the faces are.
 
-``cache=True`` keeps the compiled code next to this file (or in numba's user cache when that is read-only), so only
-the first process on a machine pays the compilation.
+``sim_env.jit.kernel`` caches the compiled code next to this file (or in numba's user cache, or a temporary
+directory, when that is read-only), so only the first process on a machine pays the compilation.
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from sim_env.jit import kernel
 from sim_env.mapping.fixed_point import fill_points
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _nearest_code(scene, x, y, border):
     """The scene code at map pixel (x, y) with OpenCV's INTER_NEAREST rounding and a constant border."""
     col = int(np.rint(x))
@@ -28,7 +28,7 @@ def _nearest_code(scene, x, y, border):
     return scene[row, col]
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def sweep(scene, along, left, elevation_by_code, code_height32, code_height, low, high, far_ceiling, min_height,
           ranges, steps, cos_h, sin_h, ppm, origin_x, origin_y, ex, ey, unit_x, unit_y, bisections,
           border):  # fmt: skip
@@ -107,13 +107,13 @@ def sweep(scene, along, left, elevation_by_code, code_height32, code_height, low
     return reach, k_seen[:count], m_seen[:count], codes[:count], heights[:count], rises[:count], face[:count]
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def _wrapped_angle(y, x, reference):
     """Angle of (x, y) relative to ``reference``, in [-pi, pi)."""
     return (math.atan2(y, x) - reference + math.pi) % (2 * math.pi) - math.pi
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def exact_faces(segments, ex, ey, ux, uy, estimate, tolerance):
     """Nearest outline edge within ``tolerance`` of each ray's estimated face distance.
 
@@ -172,7 +172,7 @@ def exact_faces(segments, ex, ey, ux, uy, estimate, tolerance):
     return distances, normal, segment
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def assemble_points(ex, ey, cos_h, sin_h, az_x, az_y, ranges, k_seen, m_seen, seen_layer, rises, face, normal,
                     segment, face_offset, spacing, max_gap, far_points, far_bin, far_range, far_elevation, reach,
                     far_layer, num_layers):  # fmt: skip
@@ -273,7 +273,7 @@ def assemble_points(ex, ey, cos_h, sin_h, az_x, az_y, ranges, k_seen, m_seen, se
     return points, bounds
 
 
-@njit(cache=True, nogil=True)
+@kernel()
 def moving_shapes(vertices, sizes, pixels_per_metre, rows, cols, shift):
     """Everything a capture needs of its moving polygons (back to back in ``vertices`` (N, 2) world metres, ``sizes``
     (P,) vertices each), in one call: their fixed-point fill points and restore boxes (``fixed_point.fill_points``)
