@@ -31,6 +31,27 @@ from sim_env.cli import CommandParser, bounded_int
 
 EXPECTED = Path(__file__).parent / "results" / "behaviour_hashes.json"
 DEFAULT_STEPS = 300
+# Bit-identical behaviour holds for the same numerical libraries: the hashes are recorded with their versions.
+LIBRARIES = ("numpy", "scipy", "numba", "opencv-python-headless", "pybullet")
+
+
+def library_versions() -> dict[str, str]:
+    """The installed versions of the libraries the env's numbers depend on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in LIBRARIES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def version_differences(recorded: Mapping[str, Any]) -> list[str]:
+    """``name recorded -> installed`` for each library whose version differs from the recording's."""
+    now = library_versions()
+    return [f"{n} {v} -> {now.get(n)}" for n, v in recorded.get("versions", {}).items() if now.get(n) != v]
 
 
 @dataclass(frozen=True)
@@ -140,12 +161,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         recorded["hashes"][name] = digest
     if args.write:
         recorded["steps"] = args.steps
+        recorded["versions"] = library_versions()
         recorded["hashes"] = dict(sorted(recorded["hashes"].items()))
         args.expected.write_text(json.dumps(recorded, indent=2) + "\n")
         print(f"wrote {args.expected}")
         return 0
     if mismatches:
         print(f"behaviour changed in {len(mismatches)} scenario(s): {', '.join(mismatches)}", file=sys.stderr)
+        differences = version_differences(recorded)
+        if differences:
+            print(f"(the hashes were recorded with other library versions: {'; '.join(differences)})", file=sys.stderr)
         return 1
     print(f"all {len(args.scenarios)} scenarios behave as recorded")
     return 0

@@ -80,6 +80,8 @@ def _rescue(**kwargs: Any):
 def _register() -> None:
     import pettingzoo
 
+    if not hasattr(pettingzoo, "register"):  # PettingZoo has a registry from 1.27; before it, use parallel_env()
+        return
     for env_id, entry in (("sim_env/Foraging-v2", _foraging), ("sim_env/Rescue-v2", _rescue)):
         if env_id not in pettingzoo.parallel_registry:
             pettingzoo.register("parallel", env_id, entry_point=entry)

@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from benchmarks.behaviour_hashes import EXPECTED, SCENARIOS, fingerprint
+from benchmarks.behaviour_hashes import EXPECTED, SCENARIOS, fingerprint, version_differences
 
 RECORDED = json.loads(EXPECTED.read_text())
 FAST = ("pushing_4-small_empty-ground_truth", "lifting_2_pushing_2-small_empty-ramp")
@@ -20,15 +20,23 @@ def test_every_scenario_has_a_recorded_hash():
     assert sorted(RECORDED["hashes"]) == sorted(SCENARIOS)
 
 
+def _check(name):
+    differences = version_differences(RECORDED)
+    assert fingerprint(SCENARIOS[name], RECORDED["steps"]) == RECORDED["hashes"][name], (
+        f"{name} behaves differently"
+        + (f" (recorded with other library versions: {'; '.join(differences)})" if differences else "")
+    )
+
+
 @pytest.mark.parametrize("name", FAST)
 def test_behaviour_is_as_recorded(name):
-    assert fingerprint(SCENARIOS[name], RECORDED["steps"]) == RECORDED["hashes"][name]
+    _check(name)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(set(SCENARIOS) - set(FAST)))
 def test_behaviour_is_as_recorded_everywhere(name):
-    assert fingerprint(SCENARIOS[name], RECORDED["steps"]) == RECORDED["hashes"][name]
+    _check(name)
 
 
 def test_a_changed_step_changes_the_hash():

@@ -4,6 +4,8 @@ test-only scikit-image; marl_agents without Ray."""
 import subprocess
 import sys
 
+import pytest
+
 
 def test_importing_sim_env_imports_no_torch():
     code = (
@@ -26,6 +28,8 @@ def test_version_and_registration():
     import sim_env
 
     assert sim_env.__version__
+    if not hasattr(pettingzoo, "register"):
+        pytest.skip(f"PettingZoo {pettingzoo.__version__} has no registry (it came in 1.27)")
     assert "sim_env/Foraging-v2" in pettingzoo.parallel_registry
     assert "sim_env/Rescue-v2" in pettingzoo.parallel_registry
 

@@ -62,6 +62,7 @@ def test_single_robot_team_passes_the_parallel_api():
     parallel_api_test(sim_env.parallel_env(team="lifting_1", layout="small_empty"), num_cycles=CYCLES)
 
 
+@pytest.mark.skipif(not hasattr(pettingzoo, "register"), reason="PettingZoo has a registry from 1.27")
 def test_registered_ids_make_envs():
     env = pettingzoo.make("parallel", "sim_env/Foraging-v2", team="pushing_4", layout="small_empty")
     assert env.possible_agents == ["pushing_0", "pushing_1", "pushing_2", "pushing_3"]

@@ -189,7 +189,8 @@ def test_replay_buffer_export_round_trip_keeps_slots_and_cursor():
         add_transitions(buffer, [t])
     restored = make_replay_buffer(8, 2)
     import_buffer(restored, export_buffer(buffer))
-    assert restored.writer.state_dict() == buffer.writer.state_dict() == {"_cursor": 3, "_write_count": 11}
+    assert restored.writer.state_dict() == buffer.writer.state_dict()  # TorchRL >= 0.13 also keeps _write_count
+    assert restored.writer.state_dict()["_cursor"] == 3
     a, b = torch.stack(buffer.storage.get(list(range(8)))), torch.stack(restored.storage.get(list(range(8))))
     assert all(torch.equal(a[k], b[k]) for k in a.keys(True, True))
     assert a["observation"].dtype == torch.float16

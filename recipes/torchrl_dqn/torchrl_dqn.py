@@ -69,7 +69,7 @@ def train(experiment: str = "rescue_4-small_empty-ours", frames: int = 20000, fr
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(buffer_size), batch_size=batch_size)
     macro = MacroTransitions(env, group)
     collector = Collector(env, TensorDictSequential(actor, explore), frames_per_batch=frames_per_batch,
-                          total_frames=frames, auto_register_policy_transforms=True)  # fmt: skip
+                          total_frames=frames)  # fmt: skip
     stats: dict[str, Any] = {"frames": 0, "transitions": 0, "updates": 0, "episode_objects": [], "losses": []}
     start = time.perf_counter()
     for batch in collector:
