@@ -6,6 +6,7 @@
     nox -s bench_env -- --seconds 3       # arguments after -- go to python -m benchmarks.bench_env
     nox -s bench_learner                  # learner updates/s, replay memory, training decisions/s
     nox -s behaviour                      # the env's seeded behaviour against the recorded hashes (-- --write)
+    nox -s lower_bounds                   # the fast tests on the oldest admitted dependency versions
 
 Environments are reused when they exist (``reuse_existing_virtualenvs`` below); ``nox -r`` (``--reuse-existing``)
 asks for it explicitly and ``nox --no-reuse-existing-virtualenvs`` rebuilds them. Sessions that need torch install
@@ -14,6 +15,8 @@ build); the package's own range admits it, so nothing more is downloaded.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import nox
 
@@ -42,6 +45,27 @@ def slow(session: nox.Session) -> None:
     """Only the tests marked slow (the rescue learning test: about 11 minutes on two CPU cores)."""
     _install_with_torch(session, ".[test]")
     session.run("pytest", "-m", "slow", *session.posargs)
+
+
+# The oldest versions pyproject.toml admits with the torchrl extra (torch aside: only the CPU build on disk installs
+# here). Without that extra the env admits Gymnasium 1.0 and the learner TorchRL 0.10: the same tests passed on
+# those too (docs/installation.md says which).
+LOWEST = ("numpy==1.24.4", "scipy==1.11.4", "numba==0.60.0", "opencv-python-headless==4.8.1.78", "pybullet==3.2.6",
+          "gymnasium==1.1.1", "pettingzoo==1.24.3", "torchrl==0.11.1", "tensordict==0.11.0", "matplotlib==3.7.5",
+          "contourpy<1.3", "scikit-image==0.22.0", "supersuit==3.11.0")  # fmt: skip
+
+
+@nox.session(python=PYTHON)
+def lower_bounds(session: nox.Session) -> None:
+    """The fast tests on the oldest admitted versions of the env's and learner's dependencies (not RLlib: its pin
+    of Gymnasium 1.2.2 excludes 1.0). Behaviour hashes are skipped: they hold for the library versions they were
+    recorded with."""
+    session.install(TORCH)
+    constraints = Path(session.create_tmp()) / "lowest.txt"
+    constraints.write_text("\n".join(LOWEST) + "\n")
+    session.install("-c", str(constraints), *LOWEST, "pytest>=8")
+    session.install("-c", str(constraints), "-e", ".[agents,viz,docs,torchrl,supersuit]")
+    session.run("pytest", "-k", "not behaviour_is_as_recorded", *session.posargs)
 
 
 @nox.session(python=PYTHON)
@@ -82,8 +106,9 @@ def bench_learner(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def paper(session: nox.Session) -> None:
-    """Train and evaluate paper experiments (not run by default): nox -s paper -- --preset rescue --seeds 3."""
-    _install_with_torch(session, ".[agents]")
+    """Train and evaluate paper experiments (not run by default): nox -s paper -- --preset rescue --seeds 3
+    (add ``--backend ray [--address auto]`` to run each (experiment, seed) as a Ray task)."""
+    _install_with_torch(session, ".[agents,cluster]")
     session.run("python", "-m", "benchmarks.paper", *session.posargs)
 
 
