@@ -20,6 +20,7 @@ nav:
       - The learner: learner.md
       - Recipes: recipes.md
       - Reproducing the paper: reproduction.md
+      - On a Ray cluster: cluster.md
   - Ecosystem: ecosystem.md
   - Extending: extending.md
   - Benchmarks: benchmarks.md
