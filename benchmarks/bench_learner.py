@@ -196,11 +196,23 @@ def training_speed_at(tree: Path, steps: int) -> dict[str, Any]:
             "threads": CORES, "ms_per_decision": {}}  # fmt: skip
 
 
-def training_configurations(workers: Sequence[int]) -> dict[str, dict[str, Any]]:
+def training_configurations(workers: Sequence[int], ray: bool = False) -> dict[str, dict[str, Any]]:
     configs = {"baseline": BASELINE, "current": {}, "overlapped": {"overlap_updates": True}}
     for n in workers:
         configs[f"current, {n} env workers"] = {"num_workers": n}
+        if ray:
+            configs[f"current, {n} env workers on Ray"] = {"num_workers": n, "workers_backend": "ray"}
     return configs
+
+
+def ray_overheads(best: dict[str, dict[str, Any]], workers: Sequence[int]) -> dict[str, float]:
+    """Milliseconds per training decision that Ray actors add over worker processes, per worker count."""
+    out = {}
+    for n in workers:
+        process, actors = best.get(f"current, {n} env workers"), best.get(f"current, {n} env workers on Ray")
+        if process and actors:
+            out[f"{n} env workers"] = 1000 / actors["decisions_per_s"] - 1000 / process["decisions_per_s"]
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -215,6 +227,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="REV",
         help="also time the training loop of this commit (a git worktree), as 'baseline commit REV'",
     )
+    parser.add_argument("--ray-workers", action="store_true",
+                        help="also time --workers with the env workers as Ray actors (needs Ray)")  # fmt: skip
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args(argv)
     cpu = torch.device("cpu")
@@ -244,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{memory['mib']:.1f} MiB ({memory['compressed_mib']:.1f} MiB of compressed tensors) "
           f"= {memory['fraction_of_reference']:.3f} of the reference's {memory['reference_mib_float32']:.0f} MiB "
           f"(goal <= {MEMORY_FRACTION_GOAL})", flush=True)  # fmt: skip
-    configs = training_configurations(args.workers)
+    configs = training_configurations(args.workers, ray=args.ray_workers)
     best: dict[str, dict[str, Any]] = {}
     with contextlib.ExitStack() as stack:
         old_tree = stack.enter_context(checkout(args.baseline_commit)) if args.baseline_commit else None
@@ -268,6 +282,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         results["training_speedup_over_commit"] = best["current"]["decisions_per_s"] / old
         print(f"training decisions/s, current / commit {args.baseline_commit}: "
               f"{results['training_speedup_over_commit']:.2f}x (goal >= {TRAINING_SPEEDUP_GOAL:.0f}x)")  # fmt: skip
+    if args.ray_workers:
+        results["ray_worker_overhead_ms_per_decision"] = ray_overheads(best, args.workers)
+        for name, ms in results["ray_worker_overhead_ms_per_decision"].items():
+            print(f"Ray actors against worker processes, {name}: {ms:+.1f} ms per training decision")
     for name in ("baseline", "current"):
         shares = ", ".join(f"{k} {v:.1f}" for k, v in best[name]["ms_per_decision"].items())
         print(f"ms per training decision, {name}: {shares}")

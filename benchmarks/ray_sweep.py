@@ -38,7 +38,9 @@ PROGRESS_EVERY_S = 30.0
 
 def run_resources(config: TrainConfig) -> dict[str, float]:
     """The Ray resources one training run declares: its torch threads and env workers, and a GPU if it uses one."""
-    workers = config.num_workers if uses_worker_processes(config) else 0  # a single env steps in the learner's process
+    # A single env steps in the learner's process; Ray-actor workers declare their own CPUs.
+    local = uses_worker_processes(config) and config.workers_backend == "process"
+    workers = config.num_workers if local else 0
     return {
         "num_cpus": float(max(1, config.torch_threads) + workers),
         "num_gpus": 1.0 if str(config.device).startswith("cuda") else 0.0,

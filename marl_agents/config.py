@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import importlib.util
 import inspect
 import itertools
 import math
@@ -36,6 +37,7 @@ _GAMMA_START = {"lifting": 4, "throwing": 4, "pushing": 4, "rescue": 0}
 WARMUP_FRACTION = 0.025  # the warm-up, in random decisions before the budget, as a fraction of the budget
 DISCOUNTS = ("constant", "smdp")
 DEVICES = ("auto", "cpu", "cuda")
+WORKER_BACKENDS = ("process", "ray")
 MAX_SEED = 2**32 - 1  # numpy's legacy seeding, which the trainer seeds too, takes 32 bits
 
 
@@ -87,6 +89,10 @@ class TrainConfig:
     """Predicted-intention runs act on the ground-truth intention map for this fraction of the budget."""
     num_workers: int = 1
     """Env worker processes, stepped round robin (one decision per worker per turn)."""
+    workers_backend: str = "process"
+    """Where the env workers run: process (subprocesses here; one worker steps in this process) or ray (Ray actors
+    anywhere in the cluster that RAY_ADDRESS names, or on this machine; needs the cluster extra). The same results
+    for the same seed."""
     seed: int = 0
     """Seeds the networks, the exploration and every env worker's episodes."""
     device: str = "auto"
@@ -130,6 +136,9 @@ class TrainConfig:
         _choice("network", self.network, NETWORKS)  # the registry, so a registered network is accepted
         _choice("discount", self.discount, DISCOUNTS)
         _choice("device", self.device, DEVICES)
+        _choice("workers_backend", self.workers_backend, WORKER_BACKENDS)
+        if self.workers_backend == "ray" and importlib.util.find_spec("ray") is None:
+            raise ConfigError("workers_backend=ray needs Ray: pip install 'spatial-intention-maps[cluster]'")
         for name in ("total_decisions", "batch_size", "buffer_size", "train_every", "target_update_every",
                      "num_workers", "checkpoint_every", "eval_episodes"):  # fmt: skip
             if getattr(self, name) < 1:

@@ -125,12 +125,21 @@ class WorkerError(RuntimeError):
 class EnvPool:
     """``n`` envs, each stepping in a spawned subprocess; ``processes=False`` (one env only) steps in this one."""
 
-    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int, processes: bool | None = None):
+    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int, processes: bool | None = None,
+                 backend: str = "process"):  # fmt: skip
         self.n = n
         self._local: EnvRunner | None = None
+        self._ray = None
         self._conns: list = []
         self._procs: list = []
         self._pending: list[bool] = [False] * n
+        if backend == "ray":  # Ray actors, anywhere in the cluster (marl_agents.ray_workers)
+            from marl_agents.ray_workers import RayWorkers
+
+            self._ray = RayWorkers(env_kwargs, n, seed)
+            return
+        if backend != "process":
+            raise ValueError(f"unknown workers backend {backend!r}; valid: process, ray")
         processes = n > 1 if processes is None else processes
         if not processes and n > 1:
             raise ValueError(f"{n} env workers need processes; only a single env can step in this process")
@@ -147,6 +156,8 @@ class EnvPool:
             self._procs.append(proc)
 
     def _call(self, k: int, command: str, *payload: Any) -> Any:
+        if self._ray is not None:
+            return self._ray.call(k, command, *payload)
         if self._local is not None:
             return getattr(self._local, command)(*payload)
         self._conns[k].send((command, payload))
@@ -163,7 +174,9 @@ class EnvPool:
 
     def send(self, k: int, actions: dict[str, int]) -> None:
         """Start worker k's step; ``receive`` collects it."""
-        if self._local is not None:
+        if self._ray is not None:
+            self._ray.send(k, actions)
+        elif self._local is not None:
             self._local_result = self._local.step(actions)
         else:
             self._conns[k].send(("step", (actions,)))
@@ -173,6 +186,8 @@ class EnvPool:
         if not self._pending[k]:
             raise RuntimeError(f"worker {k} has no step in flight")
         self._pending[k] = False
+        if self._ray is not None:
+            return self._ray.receive(k)
         if self._local is not None:
             return self._local_result
         return self._receive(k)
@@ -186,6 +201,9 @@ class EnvPool:
         return [self._call(k, "restore", s) for k, s in enumerate(snapshots)]
 
     def close(self) -> None:
+        if self._ray is not None:
+            self._ray.close()
+            self._ray = None
         if self._local is not None:
             self._local.close()
             self._local = None

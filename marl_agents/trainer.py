@@ -66,9 +66,10 @@ def resolve_device(name: str) -> torch.device:
 
 
 def uses_worker_processes(config: TrainConfig) -> bool:
-    """Env workers run in subprocesses when there are several, or when updates overlap acting (the loop's thread
-    then waits on a pipe while the env steps, leaving the interpreter to the update thread)."""
-    return config.num_workers > 1 or config.overlap_updates
+    """Env workers run in other processes (subprocesses, or Ray actors) when there are several, when updates overlap
+    acting (the loop's thread then waits on a pipe while the env steps, leaving the interpreter to the update
+    thread), or when they are Ray actors."""
+    return config.num_workers > 1 or config.overlap_updates or config.workers_backend == "ray"
 
 
 def learner_threads(config: TrainConfig, cores: int | None = None) -> int:
@@ -174,7 +175,7 @@ class Trainer:
         self.policy = TeamPolicy(probe, config, self.device)
         probe.close()
         self.pool = EnvPool(env_kwargs(config), config.num_workers, config.seed,
-                            processes=uses_worker_processes(config))  # fmt: skip
+                            processes=uses_worker_processes(config), backend=config.workers_backend)  # fmt: skip
         self.stitchers = [MacroTransitionStitcher(config.bootstrap_truncation) for _ in range(config.num_workers)]
         self.held: list[StepResult | None] = list(self.pool.reset_all())
         self.in_flight = [False] * config.num_workers
