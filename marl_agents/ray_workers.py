@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 from typing import Any
 
+import numpy as np
 import ray
 
 from marl_agents.envs import EnvRunner, StepResult, WorkerError
@@ -47,14 +48,17 @@ class RayWorkers:
             raise WorkerError(f"env worker {k} (Ray actor on node {self.nodes[k]}): {error}") from error
 
     def call(self, k: int, command: str, *payload: Any) -> Any:
-        return self._get(k, self.actors[k].call.remote(command, *payload))
+        result = self._get(k, self.actors[k].call.remote(command, *payload))
+        if isinstance(result, list):
+            return [_writable(r) for r in result]
+        return _writable(result)
 
     def send(self, k: int, actions: dict[str, int]) -> None:
         self._in_flight[k] = self.actors[k].step.remote(actions)
 
     def receive(self, k: int) -> StepResult:
         ref, self._in_flight[k] = self._in_flight[k], None
-        return self._get(k, ref)
+        return _writable(self._get(k, ref))
 
     def close(self) -> None:
         for actor in self.actors:
@@ -62,3 +66,14 @@ class RayWorkers:
                 ray.get(actor.close.remote(), timeout=30)
             ray.kill(actor)
         self.actors = []
+
+
+def _writable(result: Any) -> Any:
+    # Arrays from Ray's object store are read-only views; the learner owns its observations (as with the pipes).
+    if isinstance(result, StepResult):
+        result.observations = {a: np.array(o) for a, o in result.observations.items()}
+        result.infos = {a: {k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in info.items()}
+                        for a, info in result.infos.items()}  # fmt: skip
+        if result.next_episode is not None:
+            _writable(result.next_episode)
+    return result

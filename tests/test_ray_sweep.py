@@ -1,5 +1,6 @@
 """The paper's sweep on a real local Ray cluster (a head and a second node on this machine): the second node dies
-mid-run, Ray retries its run on the head, the run resumes from its checkpoint, and every result arrives once."""
+mid-run, Ray retries its run on the head, the run resumes from its checkpoint, and every result arrives once; then a
+short training whose env workers are Ray actors on two nodes."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from ray.cluster_utils import Cluster  # noqa: E402
 
 from benchmarks import ray_sweep  # noqa: E402
 from marl_agents.config import parse_overrides, train_config  # noqa: E402
+from marl_agents.trainer import Trainer  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 JOBS = [("rescue_4-small_empty-base", 0), ("rescue_4-small_empty-ours", 0)]
@@ -54,6 +56,19 @@ def test_a_sweep_survives_its_second_node_dying(tmp_path, monkeypatch):
         cluster.remove_node(second)  # kills the node's raylet and its workers mid-run
         sweep.join(timeout=600)
         assert not sweep.is_alive()
+        # A short training whose two env workers are Ray actors, one on the head and one on a new second node.
+        third = cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        config = train_config("rescue_1-small_empty-base", **{**TINY, "total_decisions": 16, "num_workers": 2,
+                                                                "workers_backend": "ray"})  # fmt: skip
+        trainer = Trainer(config, tmp_path / "ray_workers", progress=False, tensorboard=False)
+        try:
+            nodes = set(trainer.pool._ray.nodes)
+            trainer.train()
+        finally:
+            trainer.close()
+        assert nodes == {cluster.head_node.node_id, third.node_id}
+        assert (tmp_path / "ray_workers" / "policies").is_dir()
     finally:
         ray.shutdown()
         cluster.shutdown()
