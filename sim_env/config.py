@@ -7,7 +7,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from sim_env.errors import InvalidConfigError, UnknownNameError
+from sim_env.errors import ConfigTypeError, InvalidConfigError, UnknownNameError
 from sim_env.layouts import LAYOUTS
 from sim_env.robots.types import ROBOT_TYPES
 from sim_env.tasks.rewards import RewardWeights
@@ -41,7 +41,9 @@ def parse_team(team: TeamSpec) -> tuple[tuple[str, int], ...]:
     elif isinstance(team, Sequence):
         pairs = [tuple(t) for t in team]
     else:
-        raise TypeError(f"team must be a string, a mapping or a sequence of (type, count) pairs, not {type(team)!r}")
+        raise ConfigTypeError(
+            f"team must be a string, a mapping or a sequence of (type, count) pairs, not {type(team)!r}"
+        )
     if not pairs:
         raise InvalidConfigError("team must contain at least one robot group")
     if len(pairs) > MAX_GROUPS:
@@ -117,7 +119,7 @@ class EnvConfig:
             raise UnknownNameError("intention_channels value", self.intention_channels, INTENTION_CHANNELS)
         for flag in ("partial_observations", "history", "predicted_intention"):
             if not isinstance(getattr(self, flag), bool):
-                raise TypeError(f"{flag} must be a bool, not {getattr(self, flag)!r}")
+                raise ConfigTypeError(f"{flag} must be a bool, not {getattr(self, flag)!r}")
         if self.predicted_intention and self.intention not in ("none", "ramp"):
             raise InvalidConfigError(
                 f"predicted_intention predicts the ramp map; it cannot be combined with intention={self.intention!r}"
@@ -156,7 +158,7 @@ def _check_int(name: str, value: object, minimum: int) -> None:
 
 def make_reward_weights(values: Mapping[str, float]) -> RewardWeights:
     if not isinstance(values, Mapping):
-        raise TypeError(f"rewards must be a RewardWeights or a mapping of term -> weight, not {type(values)!r}")
+        raise ConfigTypeError(f"rewards must be a RewardWeights or a mapping of term -> weight, not {type(values)!r}")
     valid = [f.name for f in dataclasses.fields(RewardWeights)]
     for key in values:
         if key not in valid:

@@ -43,6 +43,11 @@ class InvalidConfigError(SimEnvError, ValueError):
     """A configuration value that is out of range or inconsistent."""
 
 
+class ConfigTypeError(SimEnvError, TypeError):
+    """A configuration value of the wrong type (a team that is not a string, mapping or pairs; a flag that is not a
+    bool; rewards that are not weights)."""
+
+
 class InvalidActionError(SimEnvError, ValueError):
     """An action that is out of range, for an unknown agent, or given at the wrong time."""
 
@@ -66,6 +71,10 @@ class IgnoredOptionsWarning(UserWarning):
 
 class EpisodeOverError(SimEnvError, ValueError):
     """``step`` was called after the episode ended; call ``reset`` first."""
+
+
+class NoFreeSpaceError(SimEnvError, RuntimeError):
+    """The configuration space has no free cell, so nothing can be snapped or planned."""
 
 
 class PlacementError(SimEnvError, RuntimeError):

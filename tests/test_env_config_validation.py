@@ -172,3 +172,14 @@ def test_resets_of_a_room_with_rounded_corners_do_not_leak():
         e.close()
     # The vertex tuples pybullet kept were about 14 KB per reset of this room (measured 13.9 KB; 0.2 KB without).
     assert grown / resets < 2048, f"{grown / resets:.0f} bytes per reset"
+
+
+WRONG_TYPES = [({"team": 5}, "team must be a string"), ({"history": "yes"}, "history must be a bool"),
+               ({"rewards": 3}, "rewards must be a RewardWeights")]  # fmt: skip
+
+
+@pytest.mark.parametrize(("kwargs", "message"), WRONG_TYPES)
+def test_wrong_config_types_raise_the_package_s_type_error(kwargs, message):
+    with pytest.raises(sim_env.ConfigTypeError, match=message) as caught:
+        sim_env.env_config(**kwargs)
+    assert isinstance(caught.value, sim_env.SimEnvError) and isinstance(caught.value, TypeError)

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim_env.errors import InvalidArgumentError
+
 
 @dataclass
 class ClosedTransitions:
@@ -48,7 +50,7 @@ class SlotStitcher:
 
     def __init__(self, n_slots: int, bootstrap_truncation: bool = False):
         if n_slots < 1:
-            raise ValueError(f"n_slots must be a positive integer, got {n_slots!r}")
+            raise InvalidArgumentError(f"n_slots must be a positive integer, got {n_slots!r}")
         self.n_slots = n_slots
         self.bootstrap_truncation = bootstrap_truncation
         self._open: dict[int, _Open] = {}
@@ -82,7 +84,7 @@ class SlotStitcher:
         for name, value in (("ready", ready), ("next_ready", next_ready), ("terminated", terminated),
                             ("truncated", truncated)):  # fmt: skip
             if value.shape != (self.n_slots,):
-                raise ValueError(f"{name} must have shape ({self.n_slots},), got {value.shape}")
+                raise InvalidArgumentError(f"{name} must have shape ({self.n_slots},), got {value.shape}")
         for slot in np.flatnonzero(ready):
             if int(slot) in self._open:
                 raise RuntimeError(f"slot {slot} is ready again before its open transition closed")

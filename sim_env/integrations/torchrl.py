@@ -23,6 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import PettingZooWrapper
 
 import sim_env
+from sim_env.errors import InvalidArgumentError
 from sim_env.integrations.macro import SlotStitcher
 
 
@@ -52,10 +53,10 @@ class MacroTransitions:
         groups = list(env.group_map)
         if group is None:
             if len(groups) != 1:
-                raise ValueError(f"this env has groups {groups}; pass group= one of them")
+                raise InvalidArgumentError(f"this env has groups {groups}; pass group= one of them")
             group = groups[0]
         if group not in env.group_map:
-            raise ValueError(f"unknown group {group!r}; this env has {', '.join(groups)}")
+            raise InvalidArgumentError(f"unknown group {group!r}; this env has {', '.join(groups)}")
         self.group = group
         self.n_agents = len(env.group_map[group])
         self.bootstrap_truncation = bootstrap_truncation
@@ -68,7 +69,8 @@ class MacroTransitions:
         if rollout.batch_dims == 1:
             rollout = rollout.unsqueeze(0)
         elif rollout.batch_dims != 2:
-            raise ValueError(f"expected a rollout of batch shape [T] or [B, T], got {tuple(rollout.batch_size)}")
+            shape = tuple(rollout.batch_size)
+            raise InvalidArgumentError(f"expected a rollout of batch shape [T] or [B, T], got {shape}")
         rows: list[dict[str, Any]] = []
         g = self.group
         for b in range(rollout.batch_size[0]):

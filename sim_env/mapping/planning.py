@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from sim_env.errors import SimEnvError
+from sim_env.errors import NoFreeSpaceError
 
 from .grid import XY, MapGrid, disk
 from .grid_search import grid_shortest_paths, line_is_free, predecessor_path
@@ -29,10 +29,6 @@ SEARCH_CACHE_SIZE = 8
 # cells than WINDOWED_SNAPS use one transform of the whole region instead.
 SNAP_WINDOW = 8
 WINDOWED_SNAPS = 8
-
-
-class NoFreeSpaceError(SimEnvError, RuntimeError):
-    """The configuration space has no free cell, so nothing can be snapped or planned."""
 
 
 @lru_cache(maxsize=16)
