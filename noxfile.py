@@ -99,8 +99,9 @@ def bench_paths(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def bench_learner(session: nox.Session) -> None:
-    """Learner throughput and replay memory (benchmarks/results/bench_learner.json)."""
-    _install_with_torch(session, ".[agents]")
+    """Learner throughput and replay memory (benchmarks/results/bench_learner.json); ``-- --ray-workers`` also
+    times env workers as Ray actors."""
+    _install_with_torch(session, ".[agents,cluster]")
     session.run("python", "-m", "benchmarks.bench_learner", *session.posargs)
 
 
