@@ -15,17 +15,24 @@ class SimEnvError(Exception):
     """Base class of every error raised on purpose by sim_env."""
 
 
+MAX_LISTED = 20  # an error message lists at most this many valid names when a function lists them all
+
+
 class UnknownNameError(SimEnvError, ValueError):
     """A name (layout, robot type, task, experiment, config key, ...) that is not registered."""
 
-    def __init__(self, kind: str, name: object, valid: Iterable[str], note: str = ""):
+    def __init__(self, kind: str, name: object, valid: Iterable[str], note: str = "", listed_by: str = ""):
         self.kind = kind
         self.name = name
         self.valid = sorted(valid)
         self.suggestions = closest_names(name, self.valid)
         hint = did_you_mean(name, self.valid)
         note = f" ({note})" if note else ""
-        super().__init__(f"unknown {kind} {name!r}{hint}{note}; valid {kind}s are: {', '.join(self.valid)}")
+        if listed_by and len(self.valid) > MAX_LISTED:  # a long list buries the hint: point at where it is
+            valid_part = f"{len(self.valid)} valid {kind}s are listed by {listed_by}"
+        else:
+            valid_part = f"valid {kind}s are: {', '.join(self.valid)}"
+        super().__init__(f"unknown {kind} {name!r}{hint}{note}; {valid_part}")
 
 
 def closest_names(name: object, valid: Iterable[str], count: int = 3) -> list[str]:

@@ -60,7 +60,7 @@ def experiment_settings(name: str) -> dict:
     if not isinstance(name, str) or name not in _NAMES:
         m = EXPERIMENT_PATTERN.match(name) if isinstance(name, str) else None
         note = "" if m else "experiment names look like '<team>-<layout>-<variant>'"
-        raise UnknownNameError("experiment", name, _NAMES, note)
+        raise UnknownNameError("experiment", name, _NAMES, note, listed_by="sim_env.experiments()")
     team, layout, variant = name.split("-")
     v = VARIANTS[variant]
     return {

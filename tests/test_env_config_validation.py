@@ -84,8 +84,10 @@ def test_env_config_validates_without_building_anything(no_physics):
 
 def test_unknown_names_get_the_closest_valid_ones():
     with pytest.raises(UnknownNameError, match=r"unknown experiment 'rescue_1-small_emtpy-base' \(did you mean "
-                                               r"'rescue_1-small_empty-base'"):  # fmt: skip
+                                               r"'rescue_1-small_empty-base'") as long_list:  # fmt: skip
         sim_env.parallel_env("rescue_1-small_emtpy-base")
+    # 91 names would bury the hint: the message points at the function that lists them instead.
+    assert str(long_list.value).endswith("; 91 valid experiments are listed by sim_env.experiments()")
     with pytest.raises(UnknownNameError, match=r"did you mean 'throwing'\?") as info:
         sim_env.parallel_env(team="throwng_2")
     assert info.value.suggestions == ["throwing"]
