@@ -104,3 +104,16 @@ def test_torchrl_dqn_recipe_trains_on_a_rescue_experiment():
     assert stats["frames"] == 90 and len(lines) == 3
     assert 0 < stats["transitions"] <= 90  # one per closed decision, never one per agent and step
     assert stats["updates"] > 0 and all(np.isfinite(stats["losses"]))
+
+
+def test_batched_rollouts_keep_one_stream_per_env():
+    env = torchrl_env(team="rescue_4", layout="small_empty", task="rescue")
+    first, second = env.rollout(20), env.rollout(20)  # two streams of decisions (consecutive episodes)
+    batched = MacroTransitions(env)(torch.stack([first, second]))  # [B=2, T=20], as a batched env's collector gives
+    separate = torch.cat([MacroTransitions(env)(first), MacroTransitions(env)(second)])
+    assert batched["action"].tolist() == separate["action"].tolist()
+    assert batched["duration"].tolist() == separate["duration"].tolist()
+    assert torch.equal(batched["next", "observation"], separate["next", "observation"])
+    with pytest.raises(sim_env.InvalidArgumentError, match=r"batch shape \[T\] or \[B, T\]"):
+        MacroTransitions(env)(torch.stack([torch.stack([first])]))
+    env.close()
