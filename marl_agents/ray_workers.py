@@ -4,7 +4,8 @@ Ray.
 
 ``ray.init()`` joins the cluster that ``RAY_ADDRESS`` names (``ray start`` sets it up), or starts Ray on this
 machine. Each actor declares one CPU. What crosses the network per decision: the ready agent's action to the actor
-and the step's result back (every agent's observation, float32 C x 96 x 96, and the infos: about 150 to 300 KB).
+and the step's result back (every agent's observation, float32 C x 96 x 96, and the infos: pickled, 109 KB for
+rescue_1-small_empty-base, 579 KB for rescue_4-small_empty-ours, 723 KB for lifting_4-small_empty-ours).
 """
 
 from __future__ import annotations
