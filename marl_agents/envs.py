@@ -122,31 +122,34 @@ class WorkerError(RuntimeError):
     """An env worker failed; the message carries the worker's exception."""
 
 
-class EnvPool:
-    """``n`` envs, each stepping in a spawned subprocess; ``processes=False`` (one env only) steps in this one."""
+class _LocalWorker:
+    """The single env, stepping in this process (a step runs at ``send``; ``receive`` hands its result over)."""
 
-    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int, processes: bool | None = None,
-                 backend: str = "process"):  # fmt: skip
-        self.n = n
-        self._local: EnvRunner | None = None
-        self._ray = None
+    def __init__(self, env_kwargs: dict[str, Any], seed: int):
+        self.runner = EnvRunner(env_kwargs, seed, 0)
+        self._result: StepResult | None = None
+
+    def call(self, k: int, command: str, *payload: Any) -> Any:
+        return getattr(self.runner, command)(*payload)
+
+    def send(self, k: int, actions: dict[str, int]) -> None:
+        self._result = self.runner.step(actions)
+
+    def receive(self, k: int) -> StepResult:
+        result, self._result = self._result, None
+        return result
+
+    def close(self) -> None:
+        self.runner.close()
+
+
+class _ProcessWorkers:
+    """``n`` env runners in spawned subprocesses, one pipe each."""
+
+    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int):
+        ctx = mp.get_context("spawn")
         self._conns: list = []
         self._procs: list = []
-        self._pending: list[bool] = [False] * n
-        if backend == "ray":  # Ray actors, anywhere in the cluster (marl_agents.ray_workers)
-            from marl_agents.ray_workers import RayWorkers
-
-            self._ray = RayWorkers(env_kwargs, n, seed)
-            return
-        if backend != "process":
-            raise ValueError(f"unknown workers backend {backend!r}; valid: process, ray")
-        processes = n > 1 if processes is None else processes
-        if not processes and n > 1:
-            raise ValueError(f"{n} env workers need processes; only a single env can step in this process")
-        if not processes:
-            self._local = EnvRunner(env_kwargs, seed, 0)
-            return
-        ctx = mp.get_context("spawn")
         for k in range(n):
             parent, child = ctx.Pipe()
             proc = ctx.Process(target=_worker_main, args=(child, env_kwargs, seed, k), daemon=True)
@@ -155,42 +158,66 @@ class EnvPool:
             self._conns.append(parent)
             self._procs.append(proc)
 
-    def _call(self, k: int, command: str, *payload: Any) -> Any:
-        if self._ray is not None:
-            return self._ray.call(k, command, *payload)
-        if self._local is not None:
-            return getattr(self._local, command)(*payload)
+    def call(self, k: int, command: str, *payload: Any) -> Any:
         self._conns[k].send((command, payload))
-        return self._receive(k)
+        return self.receive(k)
 
-    def _receive(self, k: int) -> Any:
+    def send(self, k: int, actions: dict[str, int]) -> None:
+        self._conns[k].send(("step", (actions,)))
+
+    def receive(self, k: int) -> Any:
         status, value = self._conns[k].recv()
         if status == "error":
             raise WorkerError(f"env worker {k}: {value}")
         return value
+
+    def close(self) -> None:
+        for conn in self._conns:
+            with contextlib.suppress(BrokenPipeError, OSError):
+                conn.send(("close", ()))
+        for proc in self._procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns, self._procs = [], []
+
+
+class EnvPool:
+    """``n`` envs stepped round robin: in spawned subprocesses, in this process (``processes=False``, one env only),
+    or as Ray actors (``backend="ray"``). Every kind of worker offers ``call``, ``send``, ``receive`` and ``close``."""
+
+    def __init__(self, env_kwargs: dict[str, Any], n: int, seed: int, processes: bool | None = None,
+                 backend: str = "process"):  # fmt: skip
+        self.n = n
+        self._pending: list[bool] = [False] * n
+        if backend == "ray":  # Ray actors, anywhere in the cluster (marl_agents.ray_workers)
+            from marl_agents.ray_workers import RayWorkers
+
+            self.workers = RayWorkers(env_kwargs, n, seed)
+            return
+        if backend != "process":
+            raise ValueError(f"unknown workers backend {backend!r}; valid: process, ray")
+        processes = n > 1 if processes is None else processes
+        if not processes and n > 1:
+            raise ValueError(f"{n} env workers need processes; only a single env can step in this process")
+        self.workers = _ProcessWorkers(env_kwargs, n, seed) if processes else _LocalWorker(env_kwargs, seed)
+
+    def _call(self, k: int, command: str, *payload: Any) -> Any:
+        return self.workers.call(k, command, *payload)
 
     def reset_all(self) -> list[StepResult]:
         return [self._call(k, "reset") for k in range(self.n)]
 
     def send(self, k: int, actions: dict[str, int]) -> None:
         """Start worker k's step; ``receive`` collects it."""
-        if self._ray is not None:
-            self._ray.send(k, actions)
-        elif self._local is not None:
-            self._local_result = self._local.step(actions)
-        else:
-            self._conns[k].send(("step", (actions,)))
+        self.workers.send(k, actions)
         self._pending[k] = True
 
     def receive(self, k: int) -> StepResult:
         if not self._pending[k]:
             raise RuntimeError(f"worker {k} has no step in flight")
         self._pending[k] = False
-        if self._ray is not None:
-            return self._ray.receive(k)
-        if self._local is not None:
-            return self._local_result
-        return self._receive(k)
+        return self.workers.receive(k)
 
     def snapshots(self) -> list[dict]:
         return [self._call(k, "snapshot") for k in range(self.n)]
@@ -201,20 +228,9 @@ class EnvPool:
         return [self._call(k, "restore", s) for k, s in enumerate(snapshots)]
 
     def close(self) -> None:
-        if self._ray is not None:
-            self._ray.close()
-            self._ray = None
-        if self._local is not None:
-            self._local.close()
-            self._local = None
-        for conn in self._conns:
-            with contextlib.suppress(BrokenPipeError, OSError):
-                conn.send(("close", ()))
-        for proc in self._procs:
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.terminate()
-        self._conns, self._procs = [], []
+        if self.workers is not None:
+            self.workers.close()
+            self.workers = None
 
     def __enter__(self) -> EnvPool:
         return self

@@ -35,7 +35,7 @@ class RayWorkers:
         if not ray.is_initialized():
             ray.init(include_dashboard=False, log_to_driver=False)
         self.actors = [_RayEnvRunner.remote(env_kwargs, seed, k) for k in range(n)]
-        self.nodes = ["?"] * n
+        self.nodes = ["?"] * n  # what an error names until the actors have said where they run
         self.nodes = [self._get(k, actor.node.remote()) for k, actor in enumerate(self.actors)]
         self._in_flight: list[ray.ObjectRef | None] = [None] * n
 
@@ -49,10 +49,7 @@ class RayWorkers:
             raise WorkerError(f"env worker {k} (Ray actor on node {self.nodes[k]}): {error}") from error
 
     def call(self, k: int, command: str, *payload: Any) -> Any:
-        result = self._get(k, self.actors[k].call.remote(command, *payload))
-        if isinstance(result, list):
-            return [_writable(r) for r in result]
-        return _writable(result)
+        return _writable(self._get(k, self.actors[k].call.remote(command, *payload)))
 
     def send(self, k: int, actions: dict[str, int]) -> None:
         self._in_flight[k] = self.actors[k].step.remote(actions)

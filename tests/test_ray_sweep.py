@@ -63,7 +63,7 @@ def test_a_sweep_survives_its_second_node_dying(tmp_path, monkeypatch):
                                                                 "workers_backend": "ray"})  # fmt: skip
         trainer = Trainer(config, tmp_path / "ray_workers", progress=False, tensorboard=False)
         try:
-            nodes = set(trainer.pool._ray.nodes)
+            nodes = set(trainer.pool.workers.nodes)
             trainer.train()
         finally:
             trainer.close()

@@ -65,7 +65,7 @@ def test_a_dead_ray_worker_names_itself_and_its_node_and_leaves_the_checkpoint(t
 
     def save_then_kill_worker_1():
         path = save()
-        ray.kill(trainer.pool._ray.actors[1])  # the actor's process dies, as on a lost node
+        ray.kill(trainer.pool.workers.actors[1])  # the actor's process dies, as on a lost node
         return path
 
     trainer.save_checkpoint = save_then_kill_worker_1
