@@ -10,7 +10,7 @@ ground-truth observations, every robot type and both tasks, and the paper's obse
     python -m benchmarks.behaviour_hashes --scenarios NAME ... --steps N
 
 A change that alters behaviour on purpose must say so in its commit and record the new hashes with ``--write``;
-``tests/test_behaviour_hashes.py`` checks a subset on every test run.
+``tests/benchmarks/test_behaviour_hashes.py`` checks a subset on every test run.
 """
 
 from __future__ import annotations

@@ -23,8 +23,7 @@ import platform
 import resource
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib import metadata
@@ -34,7 +33,7 @@ from typing import Any
 import numpy as np
 
 import sim_env
-from sim_env.world import physics
+from sim_env.profiling import STAGES
 
 DEFAULT_OUTPUT = Path("benchmarks/results/bench_env.json")
 OUTSIDE_PHYSICS_GOAL = 1.0 / 3.0  # issue 2: the share of wall time outside physics on 4-robot teams
@@ -111,85 +110,11 @@ CONFIGS: dict[str, BenchConfig] = {
 }  # fmt: skip
 
 
-# -- instrumentation ---------------------------------------------------------------------------------------------
-@dataclass
-class PhysicsTimer:
-    """Wall time and call count of ``pybullet.stepSimulation`` while :meth:`installed` is active."""
-
-    seconds: float = 0.0
-    calls: int = 0
-
-    @contextmanager
-    def installed(self) -> Iterator[PhysicsTimer]:
-        """Wrap the module attribute the world calls (``sim_env.world.physics.p.stepSimulation``), then restore it."""
-        original: Callable[..., Any] = physics.p.stepSimulation
-        clock = time.perf_counter
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            start = clock()
-            try:
-                return original(*args, **kwargs)
-            finally:
-                self.seconds += clock() - start
-                self.calls += 1
-
-        physics.p.stepSimulation = timed
-        try:
-            yield self
-        finally:
-            physics.p.stepSimulation = original
-
-
-SECTIONS = ("camera", "map_update", "observation", "paths")
+# -- instrumentation: the env's own stage profiler (sim_env.profiling) ----------------------------------------
+SECTIONS = tuple(stage for stage in STAGES if stage != "physics")
 """Where the time outside physics goes: camera captures (rendered or raycast), writing them into the agents' maps,
 building the deciding agent's observation (its shortest-path images included), and the shortest-path searches
 outside observations (robot paths, partial rewards). The rest is controllers, contacts and bookkeeping."""
-
-
-@dataclass
-class SectionTimer:
-    """Wall time inside the env's main stages (:data:`SECTIONS`) while :meth:`installed` is active.
-
-    A stage called from inside another timed stage counts toward the outer one, so the shares add up.
-    """
-
-    seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(SECTIONS, 0.0))
-
-    @contextmanager
-    def installed(self, env: sim_env.SpatialIntentionParallelEnv) -> Iterator[SectionTimer]:
-        from sim_env.mapping.agent_map import CameraMap
-        from sim_env.mapping.observation import Observer
-        from sim_env.mapping.planning import PathPlanner
-
-        targets = [(CameraMap, "integrate", "map_update"), (type(env.observer), "observe", "observation"),
-                   (PathPlanner, "_search", "paths")]  # fmt: skip
-        if env.sim.camera is not None:
-            targets.append((type(env.sim.camera), "capture", "camera"))
-        assert issubclass(type(env.observer), Observer)
-        clock = time.perf_counter
-        active: list[str] = []
-        originals = []
-        for owner, name, label in targets:
-            original = owner.__dict__[name]
-            originals.append((owner, name, original))
-
-            def timed(*args: Any, _original=original, _label=label, **kwargs: Any) -> Any:
-                if active:  # nested in another timed stage: counted there
-                    return _original(*args, **kwargs)
-                active.append(_label)
-                start = clock()
-                try:
-                    return _original(*args, **kwargs)
-                finally:
-                    self.seconds[_label] += clock() - start
-                    active.pop()
-
-            setattr(owner, name, timed)
-        try:
-            yield self
-        finally:
-            for owner, name, original in originals:
-                setattr(owner, name, original)
 
 
 @dataclass(frozen=True)
@@ -300,11 +225,11 @@ def run_pass(env: sim_env.SpatialIntentionParallelEnv, rng: np.random.Generator,
              max_decisions: int | None = None) -> PassStats:  # fmt: skip
     """Step random actions for ``seconds`` of wall time (or ``max_decisions`` steps), resetting as episodes end."""
     stats = PassStats()
-    timer = PhysicsTimer()
-    sections = SectionTimer()
+    profiler = env.profiler
+    profiler.clear()
     clock = time.perf_counter
     _, infos = env.reset(seed=seed)
-    with timer.installed(), sections.installed(env):
+    with profiler.recording():
         start = clock()
         deadline = start + seconds
         prev_ticks = 0
@@ -317,15 +242,16 @@ def run_pass(env: sim_env.SpatialIntentionParallelEnv, rng: np.random.Generator,
             if not env.agents:
                 stats.episodes_ended += 1
                 reset_start = clock()
-                before, physics_before = dict(sections.seconds), timer.seconds
+                before = dict(profiler.seconds)
                 _, infos = env.reset()
                 stats.reset_s += clock() - reset_start
-                stats.reset_physics_s += timer.seconds - physics_before
-                sections.seconds.update(before)  # a reset's captures belong to the reset
+                stats.reset_physics_s += profiler.seconds["physics"] - before["physics"]
+                for section in SECTIONS:  # a reset's captures belong to the reset
+                    profiler.seconds[section] = before[section]
                 prev_ticks = 0
         stats.wall_s = clock() - start
-    stats.section_s = dict(sections.seconds)
-    stats.physics_s, stats.physics_calls = timer.seconds, timer.calls
+    stats.section_s = {section: profiler.seconds[section] for section in SECTIONS}
+    stats.physics_s, stats.physics_calls = profiler.seconds["physics"], profiler.calls["physics"]
     return stats
 
 

@@ -5,7 +5,7 @@
 On each layout's room (ground-truth configuration space of a lifting robot, source at a robot's position), the
 milliseconds of one whole distance image by:
 
-* ``grid_search``: ``sim_env.mapping.grid_search.grid_shortest_paths`` (numba; what the planner uses);
+* ``grid_search``: ``sim_env.planning.grid_search.grid_shortest_paths`` (numba; what the planner uses);
 * ``scipy``: ``scipy.sparse.csgraph.dijkstra`` on the 8-connected graph, plus building that sparse graph, which the
   planner would redo after every map change;
 * ``skimage``: ``skimage.graph.MCP_Geometric`` (the same edge lengths on the grid itself).
@@ -30,7 +30,7 @@ from skimage.graph import MCP_Geometric
 
 import sim_env
 from benchmarks.bench_env import machine_info
-from sim_env.mapping.grid_search import grid_shortest_paths
+from sim_env.planning.grid_search import grid_shortest_paths
 
 DEFAULT_OUTPUT = Path("benchmarks/results/bench_paths.json")
 

@@ -16,8 +16,10 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "CheckpointError": "marl_agents.checkpoint",
-    "ConfigError": "marl_agents.config",
+    "CheckpointError": "marl_agents.errors",
+    "ConfigError": "marl_agents.errors",
+    "MarlAgentsError": "marl_agents.errors",
+    "WorkerError": "marl_agents.errors",
     "TrainConfig": "marl_agents.config",
     "parse_overrides": "marl_agents.config",
     "schedule": "marl_agents.config",

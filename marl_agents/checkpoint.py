@@ -18,6 +18,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from marl_agents.errors import CheckpointError
+
 FORMAT = "marl_agents.checkpoint/2"  # /1 had no digest
 DIGEST_KEY = "digest"
 # What each kind needs on top of format, kind, experiment and digest (a file missing any is refused, not a KeyError).
@@ -25,10 +27,6 @@ REQUIRED_KEYS = {
     "train": ("step", "config", "episodes", "learners", "buffers", "stitchers", "returns", "envs", "rng"),
     "policy": ("step", "config", "channel_names", "policy"),
 }
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that is missing, corrupt, unsafe, or of another experiment."""
 
 
 def save_atomic(payload: dict[str, Any], path: Path) -> None:

@@ -27,6 +27,8 @@ from typing import Any
 
 import yaml
 
+from marl_agents.errors import ConfigError
+
 # Per-robot budgets (docs/behaviour.md#learner): the team budget is this times the robot count, for the costliest
 # type present.
 _BUDGET_PER_ROBOT = {"lifting": 40_000, "throwing": 40_000, "pushing": 60_000, "rescue": 3_750}
@@ -39,10 +41,6 @@ DISCOUNTS = ("constant", "smdp")
 DEVICES = ("auto", "cpu", "cuda")
 WORKER_BACKENDS = ("process", "ray")
 MAX_SEED = 2**32 - 1  # numpy's legacy seeding, which the trainer seeds too, takes 32 bits
-
-
-class ConfigError(ValueError):
-    """A training configuration key or value that is not valid."""
 
 
 @dataclass(frozen=True)

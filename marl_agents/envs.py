@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from marl_agents.errors import CheckpointError, ConfigError, WorkerError
+
 
 @dataclass
 class StepResult:
@@ -118,10 +120,6 @@ def _worker_main(conn, env_kwargs: dict, seed: int, worker: int) -> None:
         conn.close()
 
 
-class WorkerError(RuntimeError):
-    """An env worker failed; the message carries the worker's exception."""
-
-
 class _LocalWorker:
     """The single env, stepping in this process (a step runs at ``send``; ``receive`` hands its result over)."""
 
@@ -196,7 +194,7 @@ class EnvPool:
             self.workers = RayWorkers(env_kwargs, n, seed)
             return
         if backend != "process":
-            raise ValueError(f"unknown workers backend {backend!r}; valid: process, ray")
+            raise ConfigError(f"unknown workers backend {backend!r}; valid: process, ray")
         processes = n > 1 if processes is None else processes
         if not processes and n > 1:
             raise ValueError(f"{n} env workers need processes; only a single env can step in this process")
@@ -224,7 +222,7 @@ class EnvPool:
 
     def restore(self, snapshots: list[dict]) -> list[StepResult]:
         if len(snapshots) != self.n:
-            raise ValueError(f"the checkpoint has {len(snapshots)} env workers; this run has {self.n}")
+            raise CheckpointError(f"the checkpoint has {len(snapshots)} env workers; this run has {self.n}")
         return [self._call(k, "restore", s) for k, s in enumerate(snapshots)]
 
     def close(self) -> None:

@@ -84,13 +84,15 @@ class TypeLearner:
         config: TrainConfig,
         device: torch.device,
         predicted_intention: bool = False,
+        map_size: int = MAP_SIZE,
     ):
         self.robot_type = robot_type
+        self.map_size = map_size  # the side of the (square) observation and action maps
         self.config = config
         self.device = device
         self.in_channels = in_channels
         self.action_channels = action_channels
-        self.n_actions = action_channels * MAP_SIZE * MAP_SIZE
+        self.n_actions = action_channels * map_size * map_size
         self.q_network = FlatQValues(self._network(in_channels, action_channels), config.channels_last).to(device)
         spec = Categorical(self.n_actions)
         self.actor = QValueActor(self.q_network, in_keys=["observation"], spec=spec)
@@ -149,7 +151,7 @@ class TypeLearner:
         """Q-maps ``(B, action_channels, 96, 96)`` of the acting network for stored-layout states ``(B, C, 96, 96)``."""
         x = torch.as_tensor(states, device=self.device, dtype=torch.float32)
         with torch.inference_mode():  # the acting copies are always in eval mode
-            return self.acting_q_network(x).reshape(-1, self.action_channels, MAP_SIZE, MAP_SIZE)
+            return self.acting_q_network(x).reshape(-1, self.action_channels, self.map_size, self.map_size)
 
     def greedy_action(self, state: np.ndarray) -> int:
         return int(self.q_values(state[None]).flatten(1).argmax(1).item())
@@ -161,7 +163,7 @@ class TypeLearner:
         assert self.acting_intention_network is not None
         x = torch.as_tensor(observation[None], device=self.device, dtype=torch.float32)
         with torch.inference_mode():
-            logits = self.acting_intention_network(x).reshape(MAP_SIZE, MAP_SIZE)
+            logits = self.acting_intention_network(x).reshape(self.map_size, self.map_size)
         return torch.sigmoid(logits).cpu().numpy()
 
     # -- learning ----------------------------------------------------------------------------------------------

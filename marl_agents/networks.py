@@ -24,6 +24,8 @@ import torch.nn.functional as F  # noqa: N812
 from tensordict import TensorDictBase
 from torch import nn
 
+from marl_agents.errors import ConfigError
+
 _TARGET_FLAG = "_is_target_statistics"
 
 
@@ -246,7 +248,7 @@ NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {
 def build_network(name: str, in_channels: int, out_channels: int) -> nn.Module:
     """A registered network (``paper`` or ``fast``) for ``in_channels`` inputs and ``out_channels`` output maps."""
     if name not in NETWORKS:
-        raise ValueError(f"unknown network {name!r}; valid: {', '.join(NETWORKS)}")
+        raise ConfigError(f"unknown network {name!r}; valid: {', '.join(NETWORKS)}")
     if in_channels < 1 or out_channels < 1:
         raise ValueError(f"channel counts must be positive, got in={in_channels}, out={out_channels}")
     return NETWORKS[name](in_channels, out_channels)

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from marl_agents.config import TrainConfig
+from marl_agents.errors import CheckpointError
 from marl_agents.learner import TypeLearner
 
 
@@ -35,14 +36,16 @@ class TeamPolicy:
             kind = robot_type(agent)
             n = env.action_space(agent).n
             self.n_actions[agent] = n
+            map_size = int(env.observation_space(agent).shape[-1])  # the action map is the observation's size
             if kind not in self.learners:
                 self.learners[kind] = TypeLearner(
                     kind,
                     obs_channels + (1 if self.predicted else 0),
-                    n // (96 * 96),
+                    n // (map_size * map_size),
                     config,
                     device,
                     predicted_intention=self.predicted,
+                    map_size=map_size,
                 )
 
     def learner(self, agent: str) -> TypeLearner:
@@ -72,6 +75,6 @@ class TeamPolicy:
 
     def load_policy_state_dict(self, state: Mapping) -> None:
         if set(state) != set(self.learners):
-            raise ValueError(f"the policy has robot types {sorted(state)}; this team has {sorted(self.learners)}")
+            raise CheckpointError(f"the policy has robot types {sorted(state)}; this team has {sorted(self.learners)}")
         for kind, learner in self.learners.items():
             learner.load_policy_state_dict(state[kind])

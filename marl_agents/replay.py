@@ -29,7 +29,7 @@ STATE_DTYPE = torch.float16
 # to the power of that key whenever a batch holds it, so a duration stored under it silently replaced the discount.
 DURATION_KEY = "duration_ticks"
 # Every key a stored transition holds (flattened). sample_batch refuses any other, so a key that a TorchRL part reads
-# by default cannot slip into a batch unnoticed (tests/test_learner_keys.py lists what each part reads).
+# by default cannot slip into a batch unnoticed (tests/marl_agents/test_learner_targets.py lists what each part reads).
 TRANSITION_KEYS = frozenset({"observation", "action", DURATION_KEY, "next.observation", "next.reward",
                              "next.terminated", "next.truncated", "next.done"})  # fmt: skip
 _EXPORT_CHUNK = 256

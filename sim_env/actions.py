@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from sim_env.errors import InvalidArgumentError
+
 ACTION_MAP_SIZE = 96
 PIXELS_PER_METRE = 96
 
@@ -44,7 +46,9 @@ def target_to_pixel(pose: tuple[float, float, float], target: tuple[float, float
     row = math.floor(size / 2 - ahead * ppm)
     col = math.floor(size / 2 + right * ppm)
     if not (0 <= row < size and 0 <= col < size):
-        raise ValueError(f"target {target} is outside the agent's {size} x {size} px action map around {pose[:2]}")
+        raise InvalidArgumentError(
+            f"target {target} is outside the agent's {size} x {size} px action map around {pose[:2]}"
+        )
     return row, col
 
 

@@ -8,14 +8,18 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from sim_env.errors import ConfigTypeError, InvalidConfigError, UnknownNameError
+from sim_env.intention.encodings import PATH_ENCODINGS
 from sim_env.layouts import LAYOUTS
+from sim_env.perception.cameras import CAMERAS
 from sim_env.robots.types import ROBOT_TYPES
 from sim_env.tasks.rewards import RewardWeights
+from sim_env.tasks.task import TASKS as TASK_REGISTRY
 
-TASKS = ("foraging", "rescue")
-INTENTIONS = ("none", "ramp", "binary", "line", "circle")
+# The names users pass, derived from the registries that hold the things themselves.
+TASKS = TASK_REGISTRY.names()
+INTENTIONS = ("none", *PATH_ENCODINGS.names())
 INTENTION_CHANNELS = ("spatial", "nonspatial")
-CAMERA_NAMES = ("raycast", "render")
+CAMERA_NAMES = CAMERAS.names()
 MAX_GROUPS = 4
 MAX_ROBOTS_PER_GROUP = 8
 # Below these the robots (about 0.2 m wide) and their surroundings no longer fit in a meaningful raster.
@@ -111,8 +115,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "team", parse_team(self.team))
         LAYOUTS[self.layout]
-        if self.task not in TASKS:
-            raise UnknownNameError("task", self.task, TASKS)
+        task = TASK_REGISTRY[self.task]
         if self.intention not in INTENTIONS:
             raise UnknownNameError("intention", self.intention, INTENTIONS)
         if self.intention_channels is not None and self.intention_channels not in INTENTION_CHANNELS:
@@ -124,13 +127,14 @@ class EnvConfig:
             raise InvalidConfigError(
                 f"predicted_intention predicts the ramp map; it cannot be combined with intention={self.intention!r}"
             )
-        if self.camera not in CAMERA_NAMES:
-            raise UnknownNameError("camera", self.camera, CAMERA_NAMES)
-        rescue = [n == "rescue" for n, _ in self.team]
-        if self.task == "rescue" and not all(rescue):
-            raise InvalidConfigError(f"the rescue task needs a team of rescue robots only, got {team_name(self.team)}")
-        if self.task == "foraging" and any(rescue):
-            raise InvalidConfigError("rescue robots only do the rescue task; use task='rescue' with a rescue team")
+        CAMERAS[self.camera]
+        outside = sorted({n for n, _ in self.team} - set(task.robot_types))
+        if outside:
+            others = [n for n in TASK_REGISTRY if set(outside) <= set(TASK_REGISTRY[n].robot_types)]
+            raise InvalidConfigError(
+                f"the {task.name} task takes {', '.join(task.robot_types)} robots only; {', '.join(outside)} robots "
+                f"do the {' or '.join(others) or 'no single'} task (team {team_name(self.team)})"
+            )
         _check_int("inactivity_cutoff_per_robot", self.inactivity_cutoff_per_robot, 1)
         if self.max_cycles is not None:
             _check_int("max_cycles", self.max_cycles, 1)

@@ -16,9 +16,11 @@ import numpy as np
 
 import sim_env
 from sim_env.cli import CommandParser, bounded_int, refuse
+from sim_env.config import parse_team
 from sim_env.errors import SimEnvError
 from sim_env.infos import team_stats
 from sim_env.rendering import observation_image
+from sim_env.tasks.task import task_for_team
 
 
 def run_episode(team: str, layout: str, task: str, seed: int, max_steps: int, frame_every: int,
@@ -85,8 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frame-every", type=bounded_int(1), default=1, help="keep one frame every N decisions")
     parser.add_argument("--output", type=Path, default=Path("outputs/demo"))
     args = parser.parse_args(argv)
-    task = args.task or ("rescue" if args.team.startswith("rescue") else "foraging")
     try:
+        task = args.task or task_for_team(n for n, _ in parse_team(args.team))
         frames, stats, picture = run_episode(args.team, args.layout, task, args.seed, args.max_steps,
                                              args.frame_every, args.intention)  # fmt: skip
     except SimEnvError as exc:

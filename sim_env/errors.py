@@ -88,5 +88,9 @@ class PlacementError(SimEnvError, RuntimeError):
     """Random placement of robots or objects failed after the bounded number of retries."""
 
 
+class InfoKeyError(SimEnvError, KeyError):
+    """An info accessor (``sim_env.infos``) was given a mapping without the keys it reads."""
+
+
 class MissingDependencyError(SimEnvError, ImportError):
     """An optional dependency is needed for the requested feature."""

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from sim_env.config import EXPERIMENT_PATTERN, parse_team
 from sim_env.errors import UnknownNameError
+from sim_env.tasks.task import task_for_team
 
 ALL_LAYOUTS = ("small_empty", "small_divider", "large_empty", "large_doors", "large_tunnels", "large_rooms")
 BASE_TEAMS = {
@@ -66,7 +67,7 @@ def experiment_settings(name: str) -> dict:
     return {
         "team": parse_team(team),
         "layout": layout,
-        "task": "rescue" if team.startswith("rescue") else "foraging",
+        "task": task_for_team(n for n, _ in parse_team(team)),
         "intention": v.intention,
         "intention_channels": v.intention_channels,
         "history": v.history,

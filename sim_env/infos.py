@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from sim_env.errors import InfoKeyError
 from sim_env.tasks.rewards import REWARD_TERMS
 
 MAX_INTENTION_WAYPOINTS = 64
@@ -49,7 +50,7 @@ def _group(info: Mapping[str, Any], prefix: str, names: tuple[str, ...]) -> dict
         return {name: info[prefix + name] for name in names}
     except KeyError as missing:
         known = ", ".join(info_keys())
-        raise KeyError(f"{missing.args[0]!r} is not in this info; sim_env infos hold {known}") from None
+        raise InfoKeyError(f"{missing.args[0]!r} is not in this info; sim_env infos hold {known}") from None
 
 
 def reward_terms(info: Mapping[str, Any]) -> dict[str, float]:

@@ -70,7 +70,6 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sim_env.config import EnvConfig
-from sim_env.core import Simulation
 from sim_env.errors import (
     ActionTypeError,
     EpisodeOverError,
@@ -79,13 +78,16 @@ from sim_env.errors import (
     InvalidArgumentError,
     ResetNeededError,
 )
+from sim_env.geometry.grid import MapGrid
 from sim_env.infos import AGENT_STATS, INTENTION_TARGET, MAX_INTENTION_WAYPOINTS, TEAM_STATS, pack_intention
 from sim_env.layouts import LAYOUTS
-from sim_env.mapping.grid import MapGrid
-from sim_env.mapping.observation import Observer
+from sim_env.observation.observer import Observer
+from sim_env.profiling import Profiler
 from sim_env.rendering import Renderer
 from sim_env.robots.robot import RobotState
+from sim_env.simulation.loop import Simulation
 from sim_env.tasks.rewards import REWARD_TERMS
+from sim_env.tasks.task import TASKS
 
 RENDER_MODES = ("rgb_array", "human")
 
@@ -136,6 +138,11 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         return [g for g, (_, count) in enumerate(self.config.team) for _ in range(count)]
 
     # -- spaces ----------------------------------------------------------------------------------------------
+    @property
+    def profiler(self) -> Profiler:
+        """This env's stage timer (``sim_env.profiling``): ``with env.profiler.recording(): ...`` times the stages."""
+        return self.sim.profiler
+
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """The same Box object on every call (spaces are created once)."""
         self._check_agent(agent)
@@ -208,11 +215,10 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         done = outcome.terminated or truncated
         rewards, terms = {}, {}
         for r in self.sim.robots:
-            deliver = done or r is self.sim.ready
-            t = r.rewards.pop() if deliver else self._zero_terms()
+            # A robot's reward is delivered when it decides next (or at the episode's end), never in between.
+            t = r.collect_rewards() if done or r is self.sim.ready else self._zero_terms()
             terms[r.name] = t
             rewards[r.name] = float(sum(t.values()))
-            r.stats["reward"] += rewards[r.name]
         if not done:
             self._refresh_ready_observation()
         else:
@@ -326,5 +332,5 @@ class SpatialIntentionParallelEnv(ParallelEnv):
 
 def _room_grid(config: EnvConfig) -> MapGrid:
     """The global map grid of the config's room (its size is fixed per layout; only offsets inside it are random)."""
-    geometry = LAYOUTS[config.layout](np.random.default_rng(0), config.task == "foraging")
+    geometry = LAYOUTS[config.layout](np.random.default_rng(0), TASKS[config.task].has_receptacle)
     return MapGrid(geometry.room_length, geometry.room_width, config.pixels_per_metre)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Generic, TypeVar
 
-from sim_env.errors import UnknownNameError
+from sim_env.errors import InvalidArgumentError, UnknownNameError
 
 T = TypeVar("T")
 
@@ -19,7 +19,7 @@ class Registry(Generic[T]):
 
     def register(self, name: str, entry: T) -> T:
         if name in self._entries:
-            raise ValueError(f"{self.kind} {name!r} is already registered")
+            raise InvalidArgumentError(f"{self.kind} {name!r} is already registered")
         self._entries[name] = entry
         return entry
 

@@ -7,13 +7,13 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from sim_env.errors import MissingDependencyError
-from sim_env.layouts.base import RECEPTACLE_SIZE
-from sim_env.mapping.raster import SHIFT, fill_polygons, object_polygons, robot_footprint, to_cv_points
+from sim_env.errors import InvalidArgumentError, MissingDependencyError
+from sim_env.geometry.raster import SHIFT, fill_polygons, to_cv_points
+from sim_env.perception.scene_shapes import object_polygons, robot_footprint
 from sim_env.robots.robot import RobotState
 
 if TYPE_CHECKING:
-    from sim_env.core import Simulation
+    from sim_env.simulation.loop import Simulation
 
 SCALE = 4  # output pixels per map pixel
 MARGIN_PX = 6
@@ -33,9 +33,8 @@ def scene_frame(sim: Simulation, scale: int = SCALE) -> np.ndarray:
     grid = sim.grid
     small = np.zeros((*grid.shape, 3), np.uint8)
     room = sim.layout.room
-    rect = np.array([(room.xmin, room.ymin), (room.xmax, room.ymin), (room.xmax, room.ymax), (room.xmin, room.ymax)])
     small[:] = COLORS["obstacle"]
-    fill_polygons(small, grid, [rect], COLORS["floor"])
+    fill_polygons(small, grid, [room.polygon()], COLORS["floor"])
     fill_polygons(small, grid, sim.layout.obstacle_polygons(include_walls=False), COLORS["obstacle"])
     # Draw at the output scale so paths and outlines stay crisp.
     rows, cols = grid.shape
@@ -43,10 +42,7 @@ def scene_frame(sim: Simulation, scale: int = SCALE) -> np.ndarray:
     big_grid = type(grid)(grid.room_length, grid.room_width, grid.pixels_per_metre * scale)
     offset = np.array([(cols * scale - big_grid.shape[1]) / 2, (rows * scale - big_grid.shape[0]) / 2])
     if sim.has_receptacle:
-        rx, ry = sim.layout.receptacle
-        h = RECEPTACLE_SIZE / 2
-        _fill(big, big_grid, offset, [np.array([(rx - h, ry - h), (rx + h, ry - h), (rx + h, ry + h),
-                                                (rx - h, ry + h)])], COLORS["receptacle"])  # fmt: skip
+        _fill(big, big_grid, offset, [sim.layout.receptacle_polygon()], COLORS["receptacle"])
     available = sim.objects.available()
     if len(available):
         _fill(big, big_grid, offset, list(object_polygons(sim.objects.poses(available))), COLORS["object"])
@@ -124,7 +120,9 @@ def observation_image(observation: np.ndarray, names: tuple[str, ...], scale: in
     """
     observation = np.asarray(observation, dtype=np.float32)
     if observation.ndim != 3 or observation.shape[0] != len(names):
-        raise ValueError(f"observation of shape {observation.shape} does not match {len(names)} channel names")
+        raise InvalidArgumentError(
+            f"observation of shape {observation.shape} does not match {len(names)} channel names"
+        )
     tiles = []
     for layer, name in zip(observation, names, strict=True):
         low = -1.0 if name.endswith(("_right", "_forward")) else 0.0

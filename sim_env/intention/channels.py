@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim_env.geometry.grid import MapGrid
 from sim_env.intention.broadcast import remaining_path, travelled_path
 from sim_env.intention.encodings import PATH_ENCODINGS, nonspatial_values, ramp_map, spatial_channels
-from sim_env.mapping.grid import MapGrid
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,15 @@ default 2 gives the 3 x 3 plus shape, so lines come out 3 px wide).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
+from sim_env.geometry.grid import MapGrid, disk
 from sim_env.intention.kernels import draw_ramp_path
-from sim_env.mapping.grid import MapGrid, disk
+from sim_env.registry import Registry
 
 NONSPATIAL_SCALE = 0.025
 
@@ -120,4 +121,6 @@ def nonspatial_values(pose: tuple[float, float, float], targets: Sequence[np.nda
     return out
 
 
-PATH_ENCODINGS = {"ramp": ramp_map, "binary": binary_map, "line": line_map, "circle": circle_map}
+PATH_ENCODINGS: Registry[Callable] = Registry("intention encoding")
+for _name, _encoding in (("ramp", ramp_map), ("binary", binary_map), ("line", line_map), ("circle", circle_map)):
+    PATH_ENCODINGS.register(_name, _encoding)

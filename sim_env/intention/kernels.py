@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
+from sim_env.geometry.bresenham import line_cell, line_start, line_step
 from sim_env.jit import kernel
-from sim_env.mapping.bresenham import line_cell, line_start, line_step
 
 
 @kernel()

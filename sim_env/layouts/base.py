@@ -13,6 +13,9 @@ WALL_THICKNESS = 1.4
 OPENING = 0.18
 DIVIDER_THICKNESS = 0.05
 RECEPTACLE_SIZE = 0.15
+# The objects: cubes of this side (every layer that places, draws or grasps them reads it here).
+OBJECT_SIZE = 0.044
+OBJECT_HALF = OBJECT_SIZE / 2
 # Side of the square a rounded corner fills; its inner face is a quarter circle of this radius (three chords).
 CORNER_SIDE = 0.1006834873
 
@@ -72,6 +75,12 @@ class Region:
     def sample(self, rng: np.random.Generator) -> tuple[float, float]:
         return float(rng.uniform(self.xmin, self.xmax)), float(rng.uniform(self.ymin, self.ymax))
 
+    def polygon(self) -> np.ndarray:
+        """The rectangle's corners (4, 2), counter-clockwise from (xmin, ymin)."""
+        return np.array(
+            [(self.xmin, self.ymin), (self.xmax, self.ymin), (self.xmax, self.ymax), (self.xmin, self.ymax)]
+        )
+
 
 @dataclass(frozen=True)
 class LayoutGeometry:
@@ -92,6 +101,14 @@ class LayoutGeometry:
     def room(self) -> Region:
         hl, hw = self.room_length / 2, self.room_width / 2
         return Region(-hl, hl, -hw, hw)
+
+    def receptacle_polygon(self) -> np.ndarray | None:
+        """The receptacle's square (4, 2), counter-clockwise; None without a receptacle."""
+        if self.receptacle is None:
+            return None
+        rx, ry = self.receptacle
+        h = RECEPTACLE_SIZE / 2
+        return Region(rx - h, rx + h, ry - h, ry + h).polygon()
 
     def walls(self) -> tuple[Box, ...]:
         """The four room walls; their inner faces lie exactly on the room boundary."""
@@ -125,7 +142,7 @@ def in_receptacle(xy: np.ndarray, receptacle: tuple[float, float]) -> np.ndarray
 
     See docs/behaviour.md#rooms-and-layouts.
     """
-    margin = (RECEPTACLE_SIZE - 0.044) / 2
+    margin = (RECEPTACLE_SIZE - OBJECT_SIZE) / 2
     xy = np.asarray(xy, dtype=float)
     return (xy[..., 0] > receptacle[0] - margin) & (xy[..., 1] > receptacle[1] - margin)
 

@@ -1,11 +1,16 @@
-"""One robot agent in the simulation: its bodies, its current macro-action and what it earned since deciding."""
+"""One robot agent in the simulation: its bodies, its current macro-action and what it earned since deciding.
+
+A robot and its type act on the world only through ``RobotServices`` (the simulation satisfies it), so the robots
+package imports no simulation module; the robot drives its type through ``RobotTypeHooks``. Both interfaces are
+declared here, beside the robot that they connect.
+"""
 
 from __future__ import annotations
 
 import functools
 import math
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -14,15 +19,76 @@ from sim_env.robots.body import RobotBody
 from sim_env.robots.controller import EndReason, MotionController, Plan, plan_waypoints
 from sim_env.tasks.rewards import RewardAccumulator, collision_penalty
 
-if TYPE_CHECKING:
-    from sim_env.core import Simulation
-    from sim_env.robots.types import RobotType
+if TYPE_CHECKING:  # annotations only: none of these imports the robot
+    from sim_env.geometry.grid import MapGrid
+    from sim_env.planning.planner import PathPlanner
+    from sim_env.robots.spec import RobotSpec
+    from sim_env.tasks.rewards import RewardWeights
+    from sim_env.world.objects import ObjectSet
+    from sim_env.world.physics import World
 
 MAP_CAPTURE_PERIOD = 200  # ticks between map updates during an action (docs/behaviour.md#motion-controller)
 CARRY_REACH = 0.1  # a carried object's far corner from the robot origin
 # Slack for the end-effector body, which pokes 0.6 mm past the radius; the broadphase boxes of other bodies
 # already carry Bullet's 0.02 m contact margin, so the query stays conservative.
 CONTACT_MARGIN = 0.005
+
+
+class RobotSettings(Protocol):
+    """The configuration a robot reads."""
+
+    rewards: RewardWeights
+    action_map_size: int
+
+
+class RobotServices(Protocol):
+    """The simulation as a robot and its type see it."""
+
+    config: RobotSettings
+    world: World
+    objects: ObjectSet
+    grid: MapGrid
+    throw_rng: np.random.Generator
+    team_stats: dict[str, int]
+
+    def is_available(self, k: int) -> bool: ...
+
+    def object_at(self, point, approach) -> int | None: ...
+
+    def planner_for(self, robot: Robot) -> PathPlanner: ...
+
+    def distance_decrease(self, robot: Robot, before, after) -> float: ...
+
+    def in_receptacle(self, xy) -> bool: ...
+
+    def gather_object(self, k: int, robot: Robot, rewarded: bool) -> None: ...
+
+    def forward_point(self, x: float, y: float, heading: float, forward: float, z: float
+                      ) -> tuple[float, float, float]: ...  # fmt: skip
+
+    def register_robot_body(self, body: int, robot: Robot) -> None: ...
+
+    def unregister_robot_body(self, body: int) -> None: ...
+
+    def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]: ...
+
+    def on_periodic_capture(self, robot: Robot) -> None: ...
+
+
+class RobotTypeHooks(Protocol):
+    """A robot type as the robot drives it (``sim_env.robots.types`` registers the four)."""
+
+    spec: RobotSpec
+    credited_for_nearby_objects: bool
+    earns_partial_rewards: bool
+
+    def locks_onto_objects(self, robot: Robot) -> bool: ...
+
+    def on_reached(self, robot: Robot, sim: RobotServices) -> int: ...
+
+    def on_manipulation_done(self, robot: Robot, sim: RobotServices) -> None: ...
+
+    def agent_map_value(self, robot: Robot) -> float: ...
 
 
 class RobotState(str, Enum):
@@ -37,7 +103,7 @@ _MOVING, _IDLE = RobotState.MOVING, RobotState.IDLE  # module constants for the 
 class Robot:
     """A robot of a registered type, driven through macro-actions by the simulation."""
 
-    def __init__(self, sim: Simulation, index: int, name: str, group: int, rtype: RobotType,
+    def __init__(self, sim: RobotServices, index: int, name: str, group: int, rtype: RobotTypeHooks,
                  xy: tuple[float, float], heading: float):  # fmt: skip
         self.sim = sim
         self.index = index
@@ -137,6 +203,12 @@ class Robot:
             self.state = RobotState.MANIPULATING
         else:
             self.state = RobotState.IDLE
+
+    def collect_rewards(self) -> dict[str, float]:
+        """The reward terms earned since the last collection (counted into the robot's total), reset to zero."""
+        terms = self.rewards.pop()
+        self.stats["reward"] += float(sum(terms.values()))
+        return terms
 
     def stop(self) -> None:
         """End whatever the robot is doing (episode end); a throw still in flight earns nothing."""

@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sim_env.layouts.base import OBJECT_HALF
+
 # The common body (docs/behaviour.md#robots). The robot origin is at floor level, x forward.
 HALF_WIDTH = 0.03
 BACKPACK_OFFSET = -0.0135
@@ -17,9 +19,6 @@ TOP_LENGTH = 0.057
 BASE_HEIGHT = 0.035
 MASS = 0.18
 CONSTRAINT_MAX_FORCE = 10.0
-
-OBJECT_SIZE = 0.044
-OBJECT_HALF = OBJECT_SIZE / 2
 
 # Heights of a carried object's centre and of a dropped object's centre at release (docs/behaviour.md#robots).
 CARRY_HEIGHT = 0.04 + OBJECT_HALF

@@ -9,13 +9,13 @@ from typing import TYPE_CHECKING
 
 import pybullet as p
 
+from sim_env.layouts.base import OBJECT_SIZE
 from sim_env.registry import Registry
-from sim_env.robots.spec import CARRY_HEIGHT, DROP_HEIGHT, HEIGHT, OBJECT_SIZE, RobotSpec
+from sim_env.robots.spec import CARRY_HEIGHT, DROP_HEIGHT, HEIGHT, RobotSpec
 from sim_env.tasks.rewards import partial_reward, pointless_drop_penalty
 
 if TYPE_CHECKING:
-    from sim_env.core import Simulation
-    from sim_env.robots.robot import Robot
+    from sim_env.robots.robot import Robot, RobotServices
 
 DROP_WAIT_TICKS = 30
 THROW_WAIT_TICKS = 100
@@ -37,11 +37,11 @@ class RobotType:
         """Whether a channel-1 action should aim at the object under the selected point."""
         return False
 
-    def on_reached(self, robot: Robot, sim: Simulation) -> int:
+    def on_reached(self, robot: Robot, sim: RobotServices) -> int:
         """End-effector logic when a move ends normally; returns the ticks to wait while manipulating."""
         return 0
 
-    def on_manipulation_done(self, robot: Robot, sim: Simulation) -> None:
+    def on_manipulation_done(self, robot: Robot, sim: RobotServices) -> None:
         """Called when the manipulation wait ends (or at episode end)."""
 
     def agent_map_value(self, robot: Robot) -> float:
@@ -60,7 +60,7 @@ class _GraspingRobot(RobotType):
     def locks_onto_objects(self, robot: Robot) -> bool:
         return True
 
-    def _graspable(self, robot: Robot, sim: Simulation) -> int | None:
+    def _graspable(self, robot: Robot, sim: RobotServices) -> int | None:
         k = robot.locked_object
         if robot.channel != 1 or k is None or not sim.is_available(k):
             return None
@@ -78,7 +78,7 @@ class LiftingRobot(_GraspingRobot):
     def agent_map_value(self, robot: Robot) -> float:
         return 1.0 if robot.carrying else 0.5
 
-    def on_reached(self, robot: Robot, sim: Simulation) -> int:
+    def on_reached(self, robot: Robot, sim: RobotServices) -> int:
         if robot.carrying:
             self._credit_carry(robot, sim)
             if robot.channel == 1:
@@ -89,13 +89,13 @@ class LiftingRobot(_GraspingRobot):
             self._lift(robot, sim, k)
         return 0
 
-    def _credit_carry(self, robot: Robot, sim: Simulation) -> None:
+    def _credit_carry(self, robot: Robot, sim: RobotServices) -> None:
         now = tuple(sim.objects.poses([robot.carried_object])[0, :2])
         decrease = sim.distance_decrease(robot, robot.carry_reference_xy, now)
         robot.rewards.add("partial", partial_reward(decrease, sim.config.rewards))
         robot.carry_reference_xy = now
 
-    def _lift(self, robot: Robot, sim: Simulation, k: int) -> None:
+    def _lift(self, robot: Robot, sim: RobotServices, k: int) -> None:
         x, y, h = robot.pose()
         sim.objects.hold(k)
         body = sim.objects.ids[k]
@@ -109,7 +109,7 @@ class LiftingRobot(_GraspingRobot):
         robot.carry_reference_xy = tuple(sim.objects.poses([k])[0, :2])
         sim.register_robot_body(body, robot)
 
-    def _drop(self, robot: Robot, sim: Simulation) -> int:
+    def _drop(self, robot: Robot, sim: RobotServices) -> int:
         k = robot.carried_object
         body = sim.objects.ids[k]
         p.removeConstraint(robot.carried_constraint, physicsClientId=sim.world.client)
@@ -130,7 +130,7 @@ class LiftingRobot(_GraspingRobot):
 class ThrowingRobot(_GraspingRobot):
     spec = RobotSpec("throwing", 0.071, (0.5294, 0.5294, 0.5294, 1.0), action_channels=2, has_hooks=True)
 
-    def on_reached(self, robot: Robot, sim: Simulation) -> int:
+    def on_reached(self, robot: Robot, sim: RobotServices) -> int:
         k = self._graspable(robot, sim)
         if k is None:
             return 0
@@ -149,7 +149,7 @@ class ThrowingRobot(_GraspingRobot):
         p.applyExternalTorque(body, -1, THROW_TORQUE, p.WORLD_FRAME, physicsClientId=cid)
         return THROW_WAIT_TICKS
 
-    def on_manipulation_done(self, robot: Robot, sim: Simulation) -> None:
+    def on_manipulation_done(self, robot: Robot, sim: RobotServices) -> None:
         k = robot.thrown_object
         if k is None:
             return
@@ -167,7 +167,7 @@ class RescueRobot(_GraspingRobot):
     spec = RobotSpec("rescue", 0.065, (0.3529, 0.3529, 0.3529, 1.0), action_channels=2, has_hooks=True)
     earns_partial_rewards = False
 
-    def on_reached(self, robot: Robot, sim: Simulation) -> int:
+    def on_reached(self, robot: Robot, sim: RobotServices) -> int:
         k = self._graspable(robot, sim)
         if k is not None:
             sim.gather_object(k, robot, rewarded=True)

@@ -12,8 +12,7 @@ import math
 import numpy as np
 import pybullet as p
 
-from sim_env.layouts.base import RECEPTACLE_SIZE, WALL_HEIGHT, WALL_THICKNESS, LayoutGeometry
-from sim_env.robots.spec import OBJECT_HALF, OBJECT_SIZE
+from sim_env.layouts.base import OBJECT_HALF, OBJECT_SIZE, RECEPTACLE_SIZE, WALL_HEIGHT, WALL_THICKNESS, LayoutGeometry
 from sim_env.world.meshes import mesh_file, prism_indices, tiled_box_visual, tiled_square_visual
 
 OBJECT_MASS = 0.024

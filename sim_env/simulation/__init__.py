@@ -1,0 +1,1 @@
+"""The simulation: the episode lifecycle, placement and the asynchronous macro-action loop."""

@@ -1,0 +1,1 @@
+"""The benchmark scripts and the paper-table tools."""

@@ -1,0 +1,1 @@
+"""The env in other libraries: TorchRL, SuperSuit and RLlib."""

@@ -1,0 +1,1 @@
+"""The learner: targets, training, checkpoints and learning."""

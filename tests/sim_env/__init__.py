@@ -1,0 +1,1 @@
+"""The env: its API contract, behaviour, observations, cameras, planning and input checks."""
