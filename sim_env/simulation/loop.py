@@ -9,13 +9,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
-import pybullet as p
 
 from sim_env.actions import unravel_action
 from sim_env.config import EnvConfig
-from sim_env.errors import PlacementError
 from sim_env.geometry.grid import MapGrid
 from sim_env.geometry.raster import rasterize_obstacles
 from sim_env.intention.broadcast import Broadcast
@@ -29,29 +26,19 @@ from sim_env.planning.planner import PathPlanner
 from sim_env.profiling import Profiler
 from sim_env.robots.robot import Robot, RobotState
 from sim_env.robots.types import ROBOT_TYPES
+from sim_env.simulation.placement import Placement
 from sim_env.tasks.rewards import partial_reward, success_reward
 from sim_env.tasks.task import TASKS
+from sim_env.world.contacts import ContactIndex
 from sim_env.world.objects import ObjectSet, ObjectStatus
 from sim_env.world.physics import World
 
-PLACEMENT_ATTEMPTS = 1000
 SETTLE_MAX_TICKS = 800
 SETTLE_THRESHOLD = 0.0005
 OBJECT_TOO_HIGH = 0.1 + 0.49 * 2 * OBJECT_HALF  # sitting on top of an obstacle
 OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the floor
-OBJECT_CLEARANCE = OBJECT_HALF * math.sqrt(2)
 # Named random streams (STYLE §6): adding draws to one never shifts another.
 STREAMS = ("layout", "placement", "throw")
-
-
-class _Obstacle:
-    """The owner of every obstacle body in the contact lookup (a robot owns its own bodies)."""
-
-    def __repr__(self) -> str:
-        return "OBSTACLE"
-
-
-OBSTACLE = _Obstacle()
 
 
 @dataclass
@@ -97,26 +84,27 @@ class Simulation:
         self.grid = MapGrid(self.layout.room_length, self.layout.room_width, self.config.pixels_per_metre)
         self.world.build_room(self.layout)
         self.occupancy = rasterize_obstacles(self.grid, self.layout.obstacle_polygons())
-        self._obstacle_polys = [np.asarray(p, np.float32) for p in self.layout.obstacle_polygons(include_walls=False)]
+        self.placement = Placement(self.layout, self.placement_rng, self.has_receptacle)
 
-        object_xy = [self._sample_object_xy() for _ in range(self.layout.num_objects)]
+        object_xy = [self.placement.object_xy() for _ in range(self.layout.num_objects)]
         yaws = self.placement_rng.uniform(-math.pi, math.pi, size=len(object_xy))
         self.objects = ObjectSet(
             self.world, [self.world.add_object(xy, yaw) for xy, yaw in zip(object_xy, yaws, strict=True)]
         )
         self.robots = []
         # Who a body belongs to, for the per-tick contact check: obstacles, robots' bodies (and what they carry).
-        self._contact_owner: dict[int, Robot | _Obstacle] = dict.fromkeys(self.world.obstacle_ids, OBSTACLE)
+        self.contacts = ContactIndex(self.world.client, self.world.obstacle_ids, self.objects.ids)
+        self.classify_contacts = self.contacts.classify  # robots bind it once: it runs every tick
         placed: list[tuple[float, float, float]] = []
         index = 0
         for group, ((_, count), rtype) in enumerate(zip(self.config.team, self.types, strict=True)):
             for _ in range(count):
-                xy = self._sample_robot_xy(rtype.spec.radius, placed, object_xy)
+                xy = self.placement.robot_xy(rtype.spec.radius, placed, object_xy)
                 placed.append((*xy, rtype.spec.radius))
-                heading = float(self.placement_rng.uniform(-math.pi, math.pi))
+                heading = self.placement.yaw()
                 robot = Robot(self, index, self.names[index], group, rtype, xy, heading)
                 for body in robot.body.bodies:
-                    self._contact_owner[body] = robot
+                    self.contacts.add(body, robot)
                 self.robots.append(robot)
                 index += 1
         self._settle()
@@ -133,35 +121,6 @@ class Simulation:
         self.world.close()
 
     # -- placement -------------------------------------------------------------------------------------------
-    def _clear_of_obstacles(self, xy: tuple[float, float], clearance: float) -> bool:
-        pt = (float(xy[0]), float(xy[1]))
-        return all(cv2.pointPolygonTest(poly, pt, True) < -clearance for poly in self._obstacle_polys)
-
-    def _sample_object_xy(self) -> tuple[float, float]:
-        region = self.layout.spawn_region(self.layout.object_bounds).padded(OBJECT_HALF)
-        for _ in range(PLACEMENT_ATTEMPTS):
-            xy = region.sample(self.placement_rng)
-            if self.has_receptacle and in_receptacle(xy, self.layout.receptacle):
-                continue
-            if self._clear_of_obstacles(xy, OBJECT_CLEARANCE):
-                return xy
-        raise PlacementError(f"could not place an object in layout {self.layout.name!r} "
-                             f"after {PLACEMENT_ATTEMPTS} attempts")  # fmt: skip
-
-    def _sample_robot_xy(self, radius: float, placed, objects) -> tuple[float, float]:
-        region = self.layout.spawn_region(self.layout.robot_bounds).padded(radius)
-        obj = np.asarray(objects).reshape(-1, 2)
-        for _ in range(PLACEMENT_ATTEMPTS):
-            x, y = region.sample(self.placement_rng)
-            if any(math.hypot(x - px, y - py) < radius + pr for px, py, pr in placed):
-                continue
-            if len(obj) and np.min(np.hypot(obj[:, 0] - x, obj[:, 1] - y)) < radius + OBJECT_CLEARANCE:
-                continue
-            if self._clear_of_obstacles((x, y), radius):
-                return x, y
-        raise PlacementError(f"could not place a robot of radius {radius:.4f} m in layout {self.layout.name!r} "
-                             f"after {PLACEMENT_ATTEMPTS} attempts")  # fmt: skip
-
     def _settle(self) -> None:
         """Let stacked or overlapping objects come to rest; these ticks are not counted.
 
@@ -280,8 +239,8 @@ class Simulation:
         self.world.teleport(self.objects.ids[k], (xy[0], xy[1], OBJECT_HALF), yaw)
 
     def _respawn_object(self, k: int) -> None:
-        xy = self._sample_object_xy()
-        yaw = float(self.placement_rng.uniform(-math.pi, math.pi))
+        xy = self.placement.object_xy()
+        yaw = self.placement.yaw()
         self.world.teleport(self.objects.ids[k], (xy[0], xy[1], OBJECT_HALF), yaw)
 
     # -- services for robots and tasks -----------------------------------------------------------------------
@@ -389,39 +348,7 @@ class Simulation:
 
     def register_robot_body(self, body: int, robot: Robot) -> None:
         """Count ``body`` (an object being carried) as part of ``robot`` in contact checks."""
-        self._contact_owner[body] = robot
+        self.contacts.add(body, robot)
 
     def unregister_robot_body(self, body: int) -> None:
-        self._contact_owner.pop(body, None)
-
-    def classify_contacts(self, robot: Robot, x: float, y: float) -> tuple[bool, bool]:
-        """(touches an obstacle, touches another robot or what it carries) for the robot at (x, y).
-
-        A cheap broadphase query around the robot finds the obstacles and other robots' bodies that could touch
-        it; only those pairs are asked for contact points (the floor's many contacts are never read). This runs
-        every tick for every moving robot, hence the direct pybullet calls and the single dictionary lookup per
-        nearby body (obstacles map to ``OBSTACLE``, robots' bodies to their robot, the rest is absent).
-        """
-        reach = robot.carry_reach if robot.carried_object is not None else robot.reach
-        cid = self.world.client
-        near = p.getOverlappingObjects((x - reach, y - reach, 0.0), (x + reach, y + reach, 0.15), physicsClientId=cid)
-        if not near:
-            return False, False
-        owner_of = self._contact_owner
-        obstacle = other = False
-        own = None
-        for body, _ in near:
-            owner = owner_of.get(body)
-            if owner is None or owner is robot or (obstacle if owner is OBSTACLE else other):
-                continue  # not touchable, its own, or a kind already found
-            if own is None:  # the robot's bodies and what it carries
-                carried = robot.carried_object
-                own = robot.body.bodies if carried is None else (*robot.body.bodies, self.objects.ids[carried])
-            for b in own:
-                if p.getContactPoints(b, body, physicsClientId=cid):
-                    if owner is OBSTACLE:
-                        obstacle = True
-                    else:
-                        other = True
-                    break
-        return obstacle, other
+        self.contacts.remove(body)
