@@ -33,12 +33,8 @@ OUTPUT = Path("benchmarks/results/fast_network_choice.json")
 def one_candidate(candidate: str, decisions: int, seed: int) -> dict:
     network, _, width_text = candidate.partition(":")
     width = int(width_text or 16)
-    registered = networks.NETWORKS[network]
-    networks.NETWORKS[network] = functools.partial(registered, width=width)
-    try:
+    with networks.NETWORKS.replaced(network, functools.partial(networks.NETWORKS[network], width=width)):
         return _measure(network, width, decisions, seed)
-    finally:
-        networks.NETWORKS[network] = registered
 
 
 def _measure(network: str, width: int, decisions: int, seed: int) -> dict:

@@ -25,6 +25,7 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from marl_agents.errors import ConfigError
+from sim_env.registry import Registry
 
 _TARGET_FLAG = "_is_target_statistics"
 
@@ -238,20 +239,18 @@ class FullResolutionFCN(nn.Module):
         return self.out(y)
 
 
-NETWORKS: dict[str, Callable[[int, int], nn.Module]] = {
-    "paper": PaperFCN,
-    "fast": FastFCN,
-    "fast_fullres": FullResolutionFCN,
-}
+NETWORKS: Registry[Callable[[int, int], nn.Module]] = Registry("network", error=ConfigError)
+NETWORKS.register("paper", PaperFCN)  # the paper's ResNet-18 FCN, for GPUs
+NETWORKS.register("fast", FastFCN)  # the CPU network
+NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline
 
 
 def build_network(name: str, in_channels: int, out_channels: int) -> nn.Module:
     """A registered network (``paper`` or ``fast``) for ``in_channels`` inputs and ``out_channels`` output maps."""
-    if name not in NETWORKS:
-        raise ConfigError(f"unknown network {name!r}; valid: {', '.join(NETWORKS)}")
+    builder = NETWORKS[name]
     if in_channels < 1 or out_channels < 1:
-        raise ValueError(f"channel counts must be positive, got in={in_channels}, out={out_channels}")
-    return NETWORKS[name](in_channels, out_channels)
+        raise ConfigError(f"channel counts must be positive, got in={in_channels}, out={out_channels}")
+    return builder(in_channels, out_channels)
 
 
 class FlatQValues(nn.Module):

@@ -10,7 +10,14 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # What a learner may import of the env: the package itself and its documented public modules.
-PUBLIC_ENV_MODULES = ("sim_env", "sim_env.cli", "sim_env.errors", "sim_env.infos", "sim_env.integrations")
+PUBLIC_ENV_MODULES = (
+    "sim_env",
+    "sim_env.cli",
+    "sim_env.errors",
+    "sim_env.infos",
+    "sim_env.integrations",
+    "sim_env.registry",
+)
 
 
 def module_name(path: Path) -> str:

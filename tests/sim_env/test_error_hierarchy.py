@@ -28,6 +28,19 @@ def test_an_info_without_the_keys_is_an_info_key_error():
     assert isinstance(caught.value, KeyError) and isinstance(caught.value, SimEnvError)
 
 
+def test_a_registry_raises_its_own_error_type_and_replaces_an_entry_for_a_block():
+    class WidgetError(ValueError):
+        pass
+
+    registry: Registry[int] = Registry("widget", error=WidgetError)
+    registry.register("spanner", 1)
+    with pytest.raises(WidgetError, match="unknown widget 'spaner' \\(did you mean 'spanner'\\?\\)"):
+        registry["spaner"]
+    with registry.replaced("spanner", 2):
+        assert registry["spanner"] == 2
+    assert registry["spanner"] == 1
+
+
 def test_a_name_registered_twice_is_refused():
     registry: Registry[int] = Registry("widget")
     registry.register("a", 1)
