@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_env.geometry.grid import MapGrid
-from sim_env.intention.broadcast import remaining_path, travelled_path
+from sim_env.intention.broadcast import Broadcast, remaining_path, travelled_path
 from sim_env.intention.encodings import PATH_ENCODINGS, nonspatial_values, ramp_map, spatial_channels
 
 
@@ -17,7 +17,11 @@ class Sender:
     """Another agent as a receiver sees it: its observed position and its latest broadcast (None when idle)."""
 
     position: tuple[float, float]
-    path: np.ndarray | None
+    broadcast: Broadcast | None
+
+    @property
+    def path(self) -> np.ndarray | None:
+        return None if self.broadcast is None else self.broadcast.path
 
 
 @dataclass(frozen=True)

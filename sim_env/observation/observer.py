@@ -141,7 +141,7 @@ class Observer:
                 continue
             ox, oy, _ = r.pose()
             b = broadcasts.get(r.index)
-            others.append((math.hypot(ox - x, oy - y), r.index, Sender((ox, oy), None if b is None else b.path)))
+            others.append((math.hypot(ox - x, oy - y), r.index, Sender((ox, oy), b)))
         return [s for _, _, s in sorted(others, key=lambda t: t[:2])]
 
     def observe(self, robot: Robot) -> tuple[np.ndarray, np.ndarray | None]:

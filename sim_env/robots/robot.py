@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from sim_env.actions import pixel_to_target
+from sim_env.intention.broadcast import Broadcast
 from sim_env.robots.body import RobotBody
 from sim_env.robots.controller import EndReason, MotionController, Plan, plan_waypoints
 from sim_env.tasks.rewards import RewardAccumulator, collision_penalty
@@ -98,6 +99,8 @@ class RobotState(str, Enum):
 
 
 _MOVING, _IDLE = RobotState.MOVING, RobotState.IDLE  # module constants for the per-tick path
+_NO_PATH = np.zeros((0, 2), np.float32)
+_NO_PATH.setflags(write=False)
 
 
 class Robot:
@@ -131,8 +134,13 @@ class Robot:
         self.ticks_since_decision = 0
         self.objects_this_action = 0
         self.rewards = RewardAccumulator()
-        self.intention = np.full((0, 2), np.nan, dtype=np.float32)
+        self.broadcast: Broadcast | None = None  # the latest intention it sent (the one representation that travels)
         self.stats = {"objects": 0, "obstacle_collisions": 0, "robot_collisions": 0, "reward": 0.0}
+
+    @property
+    def intention(self) -> np.ndarray:
+        """The path of the latest broadcast (K, 2), float32 world metres; empty before the first action."""
+        return self.broadcast.path if self.broadcast is not None else _NO_PATH
 
     # -- bodies ----------------------------------------------------------------------------------------------
     @property
@@ -158,8 +166,10 @@ class Robot:
         waypoints, headings = plan_waypoints(path, h, self.spec.standoff)
         self.plan = Plan(waypoints, headings, (float(target[0]), float(target[1])), self.spec.standoff)
         # The broadcast intention: where the robot will drive, ending at the selected point (not its stop pose).
-        self.intention = np.vstack([waypoints[:-1], np.asarray(target)[None]]).astype(np.float32)
-        self.intention[0] = (x, y)
+        path = np.vstack([waypoints[:-1], np.asarray(target)[None]]).astype(np.float32)
+        path[0] = (x, y)
+        path.setflags(write=False)  # receivers share it
+        self.broadcast = Broadcast(self.index, path)
         self.controller.start(self.plan)
         self.state = RobotState.MOVING
         self.action_ticks = 0

@@ -277,7 +277,7 @@ class Simulation:
 
     def broadcasts(self) -> dict[int, Broadcast]:
         """The latest broadcast of every agent still executing its action, by agent index (idle agents: none)."""
-        return {r.index: Broadcast(r.index, r.intention) for r in self.robots if r.state is not RobotState.IDLE}
+        return {r.index: r.broadcast for r in self.robots if r.state is not RobotState.IDLE}
 
     def on_periodic_capture(self, robot: Robot) -> None:
         """Every 200 ticks of an action the robot looks again (docs/behaviour.md#motion-controller)."""
