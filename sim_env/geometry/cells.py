@@ -8,10 +8,9 @@ for bit; a frame of 43 000 pixels takes a fraction of a millisecond instead of a
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from sim_env.geometry.grid import cell_index
 from sim_env.jit import kernel
 
 
@@ -31,8 +30,6 @@ def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_v
     f32_span = np.float32(far - near)
     f32_product = np.float32(far * near)
     f32_far_limit = np.float32(far * 0.9999)
-    half_rows = rows / 2
-    half_cols = cols / 2
     num_cells = rows * cols
     best = np.full(num_cells, -np.inf)
     winner = np.full(num_cells, -1, np.int64)
@@ -58,8 +55,7 @@ def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_v
         else:
             pixel_value[k] = class_values[index]
             pixel_obstacle[k] = class_obstacle[index]
-        i = min(max(math.floor(half_rows - np.float64(y) * ppm), 0), rows - 1)
-        j = min(max(math.floor(half_cols + np.float64(x) * ppm), 0), cols - 1)
+        i, j = cell_index(np.float64(x), np.float64(y), rows, cols, ppm)
         c = i * cols + j
         if z >= best[c]:
             best[c] = z
@@ -86,11 +82,8 @@ def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_v
 def points_to_cells(points, rows, cols, ppm):
     """Flat map cells (N,) of world points (N, 2): ``MapGrid.world_to_pixel`` (float64 arithmetic, clipped to
     the array) in one pass, without its numpy temporaries."""
-    half_rows = rows / 2
-    half_cols = cols / 2
     out = np.empty(len(points), np.int64)
     for n in range(len(points)):
-        i = min(max(math.floor(half_rows - np.float64(points[n, 1]) * ppm), 0), rows - 1)
-        j = min(max(math.floor(half_cols + np.float64(points[n, 0]) * ppm), 0), cols - 1)
+        i, j = cell_index(np.float64(points[n, 0]), np.float64(points[n, 1]), rows, cols, ppm)
         out[n] = i * cols + j
     return out

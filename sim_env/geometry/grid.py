@@ -12,6 +12,8 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
+from sim_env.jit import kernel
+
 # A world point: an array whose last axis is (x, y), or a single (x, y) pair.
 XY = np.ndarray | tuple[float, float]
 
@@ -23,6 +25,19 @@ def round_up_to_even(value: float) -> int:
     """Smallest even integer >= value (sizes must be even so the room centre lies on a pixel corner)."""
     n = math.ceil(value - _ROUND_EPS)
     return n + (n % 2)
+
+
+@kernel()
+def cell_index(x, y, rows, cols, pixels_per_metre):
+    """(row, col) of the map cell holding the world point (x, y), clipped to a rows x cols array.
+
+    The one world-to-cell formula, for compiled code (the raycast camera's points, the rendered frames, the
+    intention paths); ``MapGrid.world_to_pixel`` and ``MapGrid.cell`` are the same arithmetic for numpy arrays and
+    Python floats, and a test holds the three equal.
+    """
+    i = min(max(math.floor(rows / 2 - y * pixels_per_metre), 0), rows - 1)
+    j = min(max(math.floor(cols / 2 + x * pixels_per_metre), 0), cols - 1)
+    return i, j
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from sim_env.geometry.bresenham import line_cell, line_start, line_step
+from sim_env.geometry.grid import cell_index
 from sim_env.jit import kernel
 
 
@@ -71,10 +72,7 @@ def draw_ramp_path(image, path, scale, constant, use_constant, pixels_per_metre)
     values = np.empty(count)
     travelled = 0.0
     for k in range(count):
-        i = math.floor(rows / 2 - path[k, 1] * pixels_per_metre)
-        j = math.floor(cols / 2 + path[k, 0] * pixels_per_metre)
-        pixels[k, 0] = min(max(i, 0), rows - 1)
-        pixels[k, 1] = min(max(j, 0), cols - 1)
+        pixels[k, 0], pixels[k, 1] = cell_index(path[k, 0], path[k, 1], rows, cols, pixels_per_metre)
         if k > 0:
             dx, dy = path[k, 0] - path[k - 1, 0], path[k, 1] - path[k - 1, 1]
             travelled += math.sqrt(dx * dx + dy * dy) * scale

@@ -441,3 +441,15 @@ def test_predecessor_path_follows_the_search_back_to_its_source():
         expected = [(n // w + 3, n % w + 5) for n in chain[::-1]]  # a region starting at row 3, column 5
         assert predecessor_path(pred, int(target), w, 3, 5).tolist() == [list(c) for c in expected]
         assert chain[-1] == source
+
+
+def test_the_three_world_to_cell_conversions_agree():
+    from sim_env.geometry.grid import cell_index
+
+    rng = np.random.default_rng(3)
+    points = np.concatenate([rng.uniform(-1.5, 1.5, (500, 2)),  # beyond the array too: clipped alike
+                             np.array([[0.0, 0.0], [1 / 96, -1 / 96], [0.5, 0.25]])])  # fmt: skip
+    rows, cols = LARGE.shape
+    i, j = LARGE.world_to_pixel(points)
+    for (x, y), a, b in zip(points, i, j, strict=True):
+        assert cell_index(x, y, rows, cols, LARGE.pixels_per_metre) == LARGE.cell((x, y)) == (a, b)
