@@ -8,14 +8,45 @@ for bit; a frame of 43 000 pixels takes a fraction of a millisecond instead of a
 
 from __future__ import annotations
 
+from typing import NamedTuple, Protocol
+
 import numpy as np
 
-from sim_env.geometry.grid import cell_index
+from sim_env.geometry.grid import MapGrid, cell_index
 from sim_env.jit import kernel
 
 
+class CameraRays(NamedTuple):
+    """The rays of a frame's pixels: the camera frame (world, float64) and each pixel's tangent offsets."""
+
+    eye: np.ndarray  # (3,)
+    forward: np.ndarray  # (3,) unit vectors
+    right: np.ndarray
+    up: np.ndarray
+    tangent_u: np.ndarray  # (N,) float32, row-major as PyBullet returns images
+    tangent_v: np.ndarray
+    near: float
+    far: float
+
+
+class ClassValues(Protocol):
+    """Body id + 1 -> the overhead class value and whether it is obstacle evidence (entry 0: unknown)."""
+
+    values: np.ndarray  # (B,) float32
+    obstacle: np.ndarray  # (B,) bool
+
+
+def frame_cells(buffer: np.ndarray, seg: np.ndarray, rays: CameraRays, classes: ClassValues, grid: MapGrid
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """(cells, values, obstacle) of the highest point per map cell of a rendered frame (see ``_frame_cells``)."""
+    rows, cols = grid.shape
+    return _frame_cells(buffer, seg, rays.tangent_u, rays.tangent_v, rays.eye, rays.forward, rays.right, rays.up,
+                        rays.near, rays.far, classes.values, classes.obstacle, rows, cols,
+                        float(grid.pixels_per_metre))  # fmt: skip
+
+
 @kernel()
-def frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_values, class_obstacle, rows, cols,
+def _frame_cells(buffer, seg, tu, tv, eye, forward, right, up, near, far, class_values, class_obstacle, rows, cols,
                 ppm):  # fmt: skip
     """(cells, values, obstacle) of the highest point per map cell of a rendered frame.
 

@@ -15,7 +15,7 @@ from itertools import pairwise
 import numpy as np
 import pybullet as p
 
-from sim_env.geometry.cells import frame_cells, points_to_cells
+from sim_env.geometry.cells import CameraRays, frame_cells, points_to_cells
 from sim_env.geometry.classes import FLOOR, OBJECT, OBSTACLE, RECEPTACLE, UNKNOWN
 from sim_env.perception.scene import SceneView, SeenRobot
 from sim_env.robots.spec import BACKPACK_OFFSET, HEIGHT, TOP_LENGTH
@@ -161,12 +161,7 @@ class RenderedCamera:
         buffer = np.ascontiguousarray(depth_buffer, np.float32).ravel()
         seg = np.ascontiguousarray(segmentation, np.int32).ravel()
         tu, tv = spec.flat_tangents
-        grid = scene.grid
-        rows, cols = grid.shape
-        classes = self.classes
+        rays = CameraRays(eye, forward, right, up, tu, tv, spec.near, spec.far)
         # Rays that hit nothing within the far plane are written as unknown at their 1 m point
         # (docs/behaviour.md#camera-and-maps).
-        return CellCapture(*frame_cells(
-            buffer, seg, tu, tv, eye, forward, right, up, spec.near, spec.far, classes.values, classes.obstacle,
-            rows, cols, float(grid.pixels_per_metre),
-        ))  # fmt: skip
+        return CellCapture(*frame_cells(buffer, seg, rays, self.classes, scene.grid))

@@ -5,7 +5,7 @@ import pybullet as p
 import pytest
 
 import sim_env
-from sim_env.geometry.cells import frame_cells
+from sim_env.geometry.cells import CameraRays, frame_cells
 
 
 def _numpy_frame_cells(buffer, seg, spec, eye, forward, right, up, classes, grid):
@@ -49,9 +49,8 @@ def test_frame_cells_match_the_numpy_path_on_rendered_frames(layout):
                 seg = np.ascontiguousarray(image[4], np.int32).ravel()
                 seg[::997] = len(classes.values) + 3  # ids past the table read as unknown
                 tu, tv = spec.flat_tangents
-                ppm = float(grid.pixels_per_metre)
-                got = frame_cells(buffer, seg, tu, tv, eye, forward, right, up, spec.near, spec.far,
-                                  classes.values, classes.obstacle, rows, cols, ppm)  # fmt: skip
+                got = frame_cells(buffer, seg, CameraRays(eye, forward, right, up, tu, tv, spec.near, spec.far),
+                                  classes, grid)  # fmt: skip
                 want = _numpy_frame_cells(buffer, seg, spec, eye, forward, right, up, classes, grid)
                 for a, b in zip(got, want, strict=True):
                     np.testing.assert_array_equal(a, b)
