@@ -15,11 +15,7 @@ import torch
 from marl_agents.config import TrainConfig
 from marl_agents.errors import CheckpointError
 from marl_agents.learner import TypeLearner
-
-
-def robot_type(agent: str) -> str:
-    """``"lifting_2"`` -> ``"lifting"`` (the env names agents ``<type>_<index>``)."""
-    return agent.rsplit("_", 1)[0]
+from sim_env import env_config
 
 
 class TeamPolicy:
@@ -28,12 +24,14 @@ class TeamPolicy:
     def __init__(self, env, config: TrainConfig, device: torch.device):
         self.config = config
         self.device = device
-        self.predicted = bool(env.config.predicted_intention)
+        # What the env was built with, read through the env package's public functions, not the env object.
+        self.predicted = bool(env_config(config.experiment, **config.env).predicted_intention)
+        self.agent_types = {agent: env.agent_type(agent) for agent in env.possible_agents}
         self.learners: dict[str, TypeLearner] = {}
         self.n_actions: dict[str, int] = {}
         obs_channels = len(env.channel_names())
         for agent in env.possible_agents:
-            kind = robot_type(agent)
+            kind = self.agent_types[agent]
             n = env.action_space(agent).n
             self.n_actions[agent] = n
             map_size = int(env.observation_space(agent).shape[-1])  # the action map is the observation's size
@@ -49,7 +47,7 @@ class TeamPolicy:
                 )
 
     def learner(self, agent: str) -> TypeLearner:
-        return self.learners[robot_type(agent)]
+        return self.learners[self.agent_types[agent]]
 
     def stored_state(self, observation: np.ndarray, info: Mapping) -> np.ndarray:
         """The state kept in the buffer: the observation (+ the ground-truth intention target when predicting)."""

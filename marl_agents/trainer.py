@@ -40,7 +40,7 @@ from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
 from marl_agents.logs import RunLogger
 from marl_agents.memory import trim_heap
-from marl_agents.policy import TeamPolicy, robot_type
+from marl_agents.policy import TeamPolicy
 from marl_agents.replay import export_buffer, import_buffer
 from marl_agents.transitions import MacroTransitionStitcher
 from sim_env.infos import team_stats
@@ -336,7 +336,7 @@ class Trainer:
         )
         by_type = defaultdict(list)
         for transition in stitched:
-            by_type[robot_type(transition.agent)].append(transition)
+            by_type[self.policy.agent_types[transition.agent]].append(transition)
         for kind, transitions in by_type.items():
             self.policy.learners[kind].store(transitions)
         self.returns[k] += sum(result.rewards.values())

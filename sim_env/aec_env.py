@@ -44,6 +44,9 @@ class TurnBasedAECEnv(AECEnv):
     def channel_names(self, agent: str | None = None) -> tuple[str, ...]:
         return self.parallel.channel_names(agent)
 
+    def agent_type(self, agent: str) -> str:
+        return self.parallel.agent_type(agent)
+
     def state(self) -> np.ndarray:
         return self.parallel.state()
 

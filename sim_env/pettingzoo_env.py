@@ -117,6 +117,7 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         self.possible_agents = list(self.sim.names)
         self.agents: list[str] = []
         self._index = {name: i for i, name in enumerate(self.possible_agents)}
+        self._agent_types = [kind for kind, count in config.team for _ in range(count)]  # in agent order
         self._channels = self.observer.names
         size = config.action_map_size
         shape = (len(self._channels), size, size)
@@ -157,6 +158,12 @@ class SpatialIntentionParallelEnv(ParallelEnv):
         if agent is not None:
             self._check_agent(agent)
         return self._channels
+
+    def agent_type(self, agent: str) -> str:
+        """The robot type of ``agent`` (``"lifting"``, ``"pushing"``, ``"throwing"`` or ``"rescue"``): what learners
+        that keep one policy per robot type group agents by."""
+        self._check_agent(agent)
+        return self._agent_types[self._index[agent]]
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self._index:

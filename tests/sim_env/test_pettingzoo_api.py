@@ -106,3 +106,13 @@ def test_parallel_seed(layout, team, task):
 @pytest.mark.parametrize(("team", "task"), TEAMS)
 def test_aec_seed(team, task):
     seed_test(functools.partial(sim_env.env, team=team, layout="small_divider", task=task), num_cycles=10)
+
+
+def test_agent_type_names_each_agents_robot_type_and_refuses_strangers():
+    env = sim_env.parallel_env(team="lifting_2_pushing_1", layout="small_empty")
+    try:
+        assert [env.agent_type(a) for a in env.possible_agents] == ["lifting", "lifting", "pushing"]
+        with pytest.raises(sim_env.InvalidActionError, match="unknown agent 'flying_0'"):
+            env.agent_type("flying_0")
+    finally:
+        env.close()
