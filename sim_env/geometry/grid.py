@@ -12,6 +12,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
+from sim_env.errors import InvalidArgumentError
 from sim_env.jit import kernel
 
 # A world point: an array whose last axis is (x, y), or a single (x, y) pair.
@@ -126,6 +127,6 @@ def disk(radius: int) -> np.ndarray:
     scikit-image's ``morphology.disk``, which the tests hold it to).
     """
     if isinstance(radius, bool) or not isinstance(radius, int | np.integer) or radius < 0:
-        raise ValueError(f"disk radius must be a non-negative integer, got {radius!r}")
+        raise InvalidArgumentError(f"disk radius must be a non-negative integer, got {radius!r}")
     offsets = np.arange(-radius, radius + 1)
     return (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius**2).astype(np.uint8)

@@ -87,7 +87,8 @@ class SlotStitcher:
                 raise InvalidArgumentError(f"{name} must have shape ({self.n_slots},), got {value.shape}")
         for slot in np.flatnonzero(ready):
             if int(slot) in self._open:
-                raise RuntimeError(f"slot {slot} is ready again before its open transition closed")
+                raise InvalidArgumentError(f"slot {slot} is ready again before its open transition closed "
+                                           "(a step of this slot was skipped or fed twice)")  # fmt: skip
             self._open[int(slot)] = _Open(np.array(observation[slot]), int(action[slot]))
         out = ClosedTransitions()
         slots = []

@@ -13,6 +13,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from sim_env.errors import InvalidArgumentError
 from sim_env.geometry.grid import MapGrid, disk
 from sim_env.intention.kernels import draw_ramp_path
 from sim_env.registry import Registry
@@ -62,7 +63,7 @@ def _ramp_into(image: np.ndarray, grid: MapGrid, path: np.ndarray, scale: float,
     """
     path = np.ascontiguousarray(path, dtype=np.float64)
     if image.shape != grid.shape:
-        raise ValueError(f"image shape {image.shape} does not match the grid shape {grid.shape}")
+        raise InvalidArgumentError(f"image shape {image.shape} does not match the grid shape {grid.shape}")
     return draw_ramp_path(image, path, float(scale), 0.0 if constant is None else float(constant),
                           constant is not None, grid.pixels_per_metre)  # fmt: skip
 

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from sim_env.errors import NoFreeSpaceError
+from sim_env.errors import InvalidArgumentError, NoFreeSpaceError
 from sim_env.geometry.grid import XY, MapGrid, disk
 from sim_env.planning.grid_search import grid_shortest_paths, line_is_free, predecessor_path
 from sim_env.profiling import Profiler
@@ -54,7 +54,7 @@ def segment_is_free(free: np.ndarray, start: tuple[int, int], end: tuple[int, in
     r0, c0, r1, c1 = int(start[0]), int(start[1]), int(end[0]), int(end[1])
     rows, cols = free.shape
     if not (0 <= r0 < rows and 0 <= r1 < rows and 0 <= c0 < cols and 0 <= c1 < cols):
-        raise ValueError(f"segment ends {(r0, c0)} and {(r1, c1)} must lie inside the {rows} x {cols} grid")
+        raise InvalidArgumentError(f"segment ends {(r0, c0)} and {(r1, c1)} must lie inside the {rows} x {cols} grid")
     return line_is_free(free, r0, c0, r1, c1) and line_is_free(free, r1, c1, r0, c0)
 
 
@@ -136,7 +136,7 @@ class PathPlanner:
     def __init__(self, grid: MapGrid, occupancy: np.ndarray, robot_radius: float, half_width: float = 0.03,
                  profiler: Profiler | None = None):  # fmt: skip
         if occupancy.shape != grid.shape:
-            raise ValueError(f"occupancy shape {occupancy.shape} does not match the grid shape {grid.shape}")
+            raise InvalidArgumentError(f"occupancy shape {occupancy.shape} does not match the grid shape {grid.shape}")
         self.grid = grid
         ppm = grid.pixels_per_metre
         occ = np.ascontiguousarray(occupancy, dtype=np.uint8)
