@@ -7,8 +7,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import pybullet as p
-
 from sim_env.layouts.base import OBJECT_SIZE
 from sim_env.registry import Registry
 from sim_env.robots.spec import CARRY_HEIGHT, DROP_HEIGHT, HEIGHT, RobotSpec
@@ -101,10 +99,7 @@ class LiftingRobot(_GraspingRobot):
         body = sim.objects.ids[k]
         fwd = self.spec.carry_forward
         sim.world.teleport(body, sim.forward_point(x, y, h, fwd, CARRY_HEIGHT), h)
-        robot.carried_constraint = p.createConstraint(
-            robot.body.body_id, -1, body, -1, p.JOINT_FIXED, (0, 0, 0), (fwd, 0, CARRY_HEIGHT), (0, 0, 0),
-            physicsClientId=sim.world.client,
-        )  # fmt: skip
+        robot.carried_constraint = sim.world.attach(robot.body.body_id, body, (fwd, 0, CARRY_HEIGHT))
         robot.carried_object = k
         robot.carry_reference_xy = tuple(sim.objects.poses([k])[0, :2])
         sim.register_robot_body(body, robot)
@@ -112,7 +107,7 @@ class LiftingRobot(_GraspingRobot):
     def _drop(self, robot: Robot, sim: RobotServices) -> int:
         k = robot.carried_object
         body = sim.objects.ids[k]
-        p.removeConstraint(robot.carried_constraint, physicsClientId=sim.world.client)
+        sim.world.detach(robot.carried_constraint)
         sim.unregister_robot_body(body)
         robot.carried_object = robot.carried_constraint = robot.carry_reference_xy = None
         x, y, h = robot.pose()
@@ -143,10 +138,8 @@ class ThrowingRobot(_GraspingRobot):
         rng = sim.throw_rng
         fx = rng.normal(*THROW_FORCE_X)
         fy = rng.normal(*THROW_FORCE_Y) * (1 if rng.random() < 0.5 else -1)
-        cid = sim.world.client
         # A one-tick push backwards in the object's frame (aligned with the robot), plus a little spin.
-        p.applyExternalForce(body, -1, (-fx, -fy, 0.0), (0, 0, 0), p.LINK_FRAME, physicsClientId=cid)
-        p.applyExternalTorque(body, -1, THROW_TORQUE, p.WORLD_FRAME, physicsClientId=cid)
+        sim.world.push(body, (-fx, -fy, 0.0), THROW_TORQUE)
         return THROW_WAIT_TICKS
 
     def on_manipulation_done(self, robot: Robot, sim: RobotServices) -> None:

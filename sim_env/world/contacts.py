@@ -1,6 +1,6 @@
 """Who touches what: the per-tick contact check of a moving robot against the obstacles and the other robots.
 
-Every body that can be touched has an owner: ``OBSTACLE`` for walls, dividers and corners, a robot for its own
+Every body that can be touched has an owner: ``OBSTACLE_OWNER`` for walls, dividers and corners, a robot for its own
 bodies and for the object it carries. A robot is only an opaque owner here (``Toucher``): this module knows bodies,
 not robots.
 """
@@ -17,10 +17,10 @@ class _Obstacle:
     """The owner of every obstacle body."""
 
     def __repr__(self) -> str:
-        return "OBSTACLE"
+        return "OBSTACLE_OWNER"
 
 
-OBSTACLE = _Obstacle()
+OBSTACLE_OWNER = _Obstacle()
 
 
 class _Bodies(Protocol):
@@ -42,7 +42,7 @@ class ContactIndex:
     def __init__(self, client: int, obstacle_ids: Iterable[int], object_ids: list[int]):
         self.client = client
         self._object_ids = object_ids
-        self._owner: dict[int, object] = dict.fromkeys(obstacle_ids, OBSTACLE)
+        self._owner: dict[int, object] = dict.fromkeys(obstacle_ids, OBSTACLE_OWNER)
 
     def add(self, body: int, owner: Toucher) -> None:
         """Count ``body`` as part of ``owner`` (its own bodies, or an object it carries)."""
@@ -57,7 +57,7 @@ class ContactIndex:
         A cheap broadphase query around the robot finds the obstacles and other robots' bodies that could touch
         it; only those pairs are asked for contact points (the floor's many contacts are never read). This runs
         every tick for every moving robot, hence the direct pybullet calls and the single dictionary lookup per
-        nearby body (obstacles map to ``OBSTACLE``, robots' bodies to their robot, the rest is absent).
+        nearby body (obstacles map to ``OBSTACLE_OWNER``, robots' bodies to their robot, the rest is absent).
         """
         reach = robot.carry_reach if robot.carried_object is not None else robot.reach
         cid = self.client
@@ -69,14 +69,14 @@ class ContactIndex:
         own = None
         for body, _ in near:
             owner = owner_of.get(body)
-            if owner is None or owner is robot or (obstacle if owner is OBSTACLE else other):
+            if owner is None or owner is robot or (obstacle if owner is OBSTACLE_OWNER else other):
                 continue  # not touchable, its own, or a kind already found
             if own is None:  # the robot's bodies and what it carries
                 carried = robot.carried_object
                 own = robot.body.bodies if carried is None else (*robot.body.bodies, self._object_ids[carried])
             for b in own:
                 if p.getContactPoints(b, body, physicsClientId=cid):
-                    if owner is OBSTACLE:
+                    if owner is OBSTACLE_OWNER:
                         obstacle = True
                     else:
                         other = True

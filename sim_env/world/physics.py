@@ -161,6 +161,19 @@ class World:
         p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
         self.version += 1
 
+    def attach(self, parent: int, child: int, offset: tuple[float, float, float]) -> int:
+        """Fix ``child`` to ``parent`` at ``offset`` in the parent's frame (a carried object); the constraint id."""
+        return p.createConstraint(parent, -1, child, -1, p.JOINT_FIXED, (0, 0, 0), offset, (0, 0, 0),
+                                  physicsClientId=self.client)  # fmt: skip
+
+    def detach(self, constraint: int) -> None:
+        p.removeConstraint(constraint, physicsClientId=self.client)
+
+    def push(self, body: int, force: tuple[float, float, float], torque: tuple[float, float, float]) -> None:
+        """A one-tick push: ``force`` in the body's own frame at its centre, ``torque`` in the world frame."""
+        p.applyExternalForce(body, -1, force, (0, 0, 0), p.LINK_FRAME, physicsClientId=self.client)
+        p.applyExternalTorque(body, -1, torque, p.WORLD_FRAME, physicsClientId=self.client)
+
     def positions(self, bodies: list[int]) -> np.ndarray:
         cid = self.client
         return np.array([p.getBasePositionAndOrientation(b, physicsClientId=cid)[0] for b in bodies]).reshape(-1, 3)
