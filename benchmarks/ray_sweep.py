@@ -29,7 +29,7 @@ from typing import Any
 
 import ray
 
-from benchmarks.paper import git_commit, result_path, train_and_evaluate, write_result
+from benchmarks.paper_runs import git_commit, result_path, train_and_evaluate, write_result
 from marl_agents.config import TrainConfig, train_config
 from marl_agents.trainer import uses_worker_processes
 

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 import ray
 
-from marl_agents.envs import EnvRunner, StepResult, WorkerError
+from marl_agents.env_runner import EnvRunner, StepResult
+from marl_agents.errors import WorkerError
 
 
 @ray.remote(num_cpus=1)

@@ -1,0 +1,93 @@
+"""One (experiment, seed) of the paper's suite: train (or resume, or skip), evaluate, and record the result.
+
+``benchmarks.paper`` runs these here, one after another; ``benchmarks.ray_sweep`` runs each as a Ray task.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+import sim_env
+from marl_agents.config import train_config
+from marl_agents.evaluate import evaluate_run
+from marl_agents.trainer import resolve_device, train_or_resume
+
+
+def git_commit() -> dict[str, Any]:
+    """The commit of this checkout (the one the code runs from, whatever the working directory)."""
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=False).stdout.strip()
+
+    return {
+        "commit": git("rev-parse", "HEAD") or None,
+        "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
+    }
+
+
+def device_description(name: str) -> str:
+    device = resolve_device(name)
+    if device.type == "cuda":
+        return f"cuda: {torch.cuda.get_device_name(device)}"
+    return f"cpu: {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads"
+
+
+def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path,
+                       episodes: int | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
+    """Train (or resume, or skip a finished run) and evaluate one (experiment, seed); returns the result record."""
+    config = train_config(experiment, **{**overrides, "seed": seed})
+    run_dir = runs_root / experiment / f"seed_{seed}"
+    start = time.perf_counter()
+    _, action = train_or_resume(config, run_dir, progress=progress)
+    train_seconds = time.perf_counter() - start
+    evaluation = evaluate_run(run_dir, episodes=episodes, progress=progress)
+    return {
+        "experiment": experiment,
+        "seed": seed,
+        "config": config.to_dict(),
+        **git_commit(),
+        "device": device_description(config.device),
+        "train": {
+            "action": action,
+            "wall_seconds_this_invocation": train_seconds,
+            "decisions": config.total_steps,
+        },
+        "versions": {"sim_env": sim_env.__version__, "torch": torch.__version__, "python": platform.python_version()},
+        "evaluation": {"summary": evaluation["summary"], "episodes": evaluation["episodes"]},
+    }
+
+
+def result_path(results_root: Path, experiment: str, seed: int) -> Path:
+    return results_root / experiment / f"seed_{seed}.json"
+
+
+def write_result(results_root: Path, result: dict[str, Any]) -> Path:
+    """Write one result record atomically (a crash never leaves half a file) and print its summary."""
+    path = result_path(results_root, result["experiment"], result["seed"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_suffix(".json.tmp")
+    partial.write_text(json.dumps(result) + "\n")
+    partial.replace(path)
+    s, train = result["evaluation"]["summary"], result["train"]
+    minutes = train["wall_seconds_this_invocation"] / 60
+    print(f"[{train['action']}] {result['experiment']} seed {result['seed']}: {s['objects_mean']:.2f} +- "
+          f"{s['objects_std']:.2f} objects ({minutes:.1f} min of training here)")  # fmt: skip
+    return path
+
+
+def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path, results_root: Path,
+                   episodes: int | None = None) -> Path:  # fmt: skip
+    """Train, evaluate and record one (experiment, seed) here; returns the result file (existing ones are kept)."""
+    path = result_path(results_root, experiment, seed)
+    if path.is_file():
+        print(f"[done] {path}")
+        return path
+    return write_result(results_root, train_and_evaluate(experiment, seed, overrides, runs_root, episodes))
