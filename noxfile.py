@@ -42,7 +42,8 @@ def tests(session: nox.Session) -> None:
 
 @nox.session(python=PYTHON)
 def slow(session: nox.Session) -> None:
-    """Only the tests marked slow (the rescue learning test: about 11 minutes on two CPU cores)."""
+    """Only the tests marked slow; most of their time is the two learning tests on two CPU cores: rescue about 11
+    minutes, the bootstrapping test on lifting_1 about 35 (two 9000-decision trainings)."""
     _install_with_torch(session, ".[test]")
     session.run("pytest", "-m", "slow", *session.posargs)
 
