@@ -19,7 +19,7 @@ import pytest
 
 from marl_agents.config import train_config
 from marl_agents.evaluate import load_policy, run_episodes
-from marl_agents.trainer import Trainer
+from marl_agents.trainer import train_or_resume
 
 MIN_BOOTSTRAPPING = 4.0  # objects per test episode (of 10)
 MAX_MYOPIC = 1.5  # about what chance gathers
@@ -28,11 +28,7 @@ MAX_MYOPIC = 1.5  # about what chance gathers
 def _objects_per_episode(gamma: float, run_dir) -> float:
     config = train_config("lifting_1-small_empty-base", network="fast", seed=0, total_decisions=9000,
                           warmup_decisions=1000, exploration_fraction=4 / 9, gamma=gamma, torch_threads=1)  # fmt: skip
-    trainer = Trainer(config, run_dir, progress=False)
-    try:
-        trainer.train()
-    finally:
-        trainer.close()
+    train_or_resume(config, run_dir, progress=False)
     _, policy, _ = load_policy(run_dir)
     episodes = run_episodes(config, policy, 20, seed=0, progress=False)
     return float(np.mean([e["objects"][-1] for e in episodes]))
