@@ -23,12 +23,12 @@ import numpy as np
 
 from sim_env.geometry.classes import FLOOR, OBJECT, OBSTACLE, RECEPTACLE, UNKNOWN
 from sim_env.geometry.grid import MapGrid
-from sim_env.geometry.raster import SHIFT, fill_polygons
+from sim_env.geometry.raster import SHIFT
 from sim_env.layouts.base import OBJECT_HALF, OBJECT_SIZE, WALL_HEIGHT
 from sim_env.perception import viewshed
 from sim_env.perception.camera import CameraSpec, LayeredCapture
 from sim_env.perception.scene import SceneView, SeenRobot
-from sim_env.perception.scene_shapes import object_polygons
+from sim_env.perception.scene_shapes import object_polygons, paint_layout
 from sim_env.perception.viewshed import Eye, Faces, FarPoints, GrazingFill, PolarGrid, SceneRaster
 from sim_env.robots.spec import (
     BACKPACK_OFFSET,
@@ -154,11 +154,15 @@ class RaycastCamera:
         """Rasterise the episode's static layout (floor, obstacles, receptacle) and collect its outline edges."""
         grid, layout = scene.grid, scene.layout
         self.scene_grid = fine = MapGrid(grid.room_length, grid.room_width, grid.pixels_per_metre * SCENE_UPSAMPLE)
-        codes = np.full(fine.shape, CODE_OBSTACLE, np.uint8)
-        fill_polygons(codes, fine, [layout.room.polygon()], CODE_FLOOR)
-        fill_polygons(codes, fine, layout.obstacle_polygons(include_walls=False), CODE_OBSTACLE)
-        if layout.receptacle is not None:
-            fill_polygons(codes, fine, [layout.receptacle_polygon()], CODE_RECEPTACLE)
+        codes = paint_layout(
+            np.full(fine.shape, CODE_OBSTACLE, np.uint8),
+            fine,
+            layout,
+            CODE_FLOOR,
+            CODE_OBSTACLE,
+            CODE_RECEPTACLE,
+            include_walls=False,
+        )  # outside the room is obstacle already
         self._static_codes = codes
         self._work = codes.copy()  # drawn into per capture and restored box by box
         self._static_edges = polygons_edges(layout.obstacle_polygons(include_walls=True))

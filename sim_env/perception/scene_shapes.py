@@ -90,14 +90,19 @@ def draw_footprints(grid: MapGrid, footprints: list[Footprint]):
     return [painter(k) for k in range(len(footprints))]
 
 
+def paint_layout(image: np.ndarray, grid: MapGrid, layout, floor, obstacle, receptacle,
+                 include_walls: bool = True) -> np.ndarray:  # fmt: skip
+    """In place: the room's floor, then its obstacles (the outer walls too when asked), then the receptacle."""
+    fill_polygons(image, grid, [layout.room.polygon()], floor)
+    fill_polygons(image, grid, layout.obstacle_polygons(include_walls=include_walls), obstacle)
+    if layout.receptacle is not None:
+        fill_polygons(image, grid, [layout.receptacle_polygon()], receptacle)
+    return image
+
+
 def rasterize_overhead(grid: MapGrid, layout) -> np.ndarray:
     """The static ground-truth overhead classes: floor in the room, obstacles, and the receptacle.
 
     See docs/behaviour.md#camera-and-maps.
     """
-    static = np.zeros(grid.shape, np.float32)
-    fill_polygons(static, grid, [layout.room.polygon()], FLOOR)
-    fill_polygons(static, grid, layout.obstacle_polygons(), OBSTACLE)
-    if layout.receptacle is not None:
-        fill_polygons(static, grid, [layout.receptacle_polygon()], RECEPTACLE)
-    return static
+    return paint_layout(np.zeros(grid.shape, np.float32), grid, layout, FLOOR, OBSTACLE, RECEPTACLE)

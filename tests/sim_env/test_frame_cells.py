@@ -35,7 +35,6 @@ def test_frame_cells_match_the_numpy_path_on_rendered_frames(layout):
     env.reset(seed=5)
     sim = env.unwrapped.sim
     spec, grid, classes = sim.camera.spec, sim.grid, sim.camera.classes
-    rows, cols = grid.shape
     seen = 0
     try:
         for robot in sim.robots:
