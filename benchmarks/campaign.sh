@@ -1,25 +1,47 @@
 #!/usr/bin/env bash
-# The reproduction campaign of docs/reproduction.md, resumable: Table II (rescue_4, both rooms, ours and base) with
-# 5 seeds, then Table I's headline row (lifting_4-large_doors, ours and base) with 3 seeds, all on the paper's full
-# budget with the fast network. Seed-major, so every method advances together; a finished run is skipped and an
-# interrupted one resumes from its checkpoint, so run it again after any interruption.
+# The reproduction campaign of docs/reproduction.md, resumable, all on the paper's full budget with the fast network.
+# Two lanes run side by side, one process each with one PyTorch thread, one per core:
+#   lane 1: Table II (rescue_4, both rooms, ours and base) with 5 seeds, then lifting_4-large_doors-base with 3;
+#   lane 2: lifting_4-large_doors-ours with 3 seeds (Table I's headline row).
+# The lanes never share an experiment, so never a run folder. Within a lane the order is seed-major, so every method
+# advances together; a finished run is skipped and an interrupted one resumes from its checkpoint, so run it again
+# after any interruption.
 #
 #     bash benchmarks/campaign.sh [RUNS_ROOT]        (default ~/sim-runs/paper; results in benchmarks/results/paper)
 #
-# One process at a time, each with one PyTorch thread: two processes on two cores, or PyTorch threads beside other
-# work, make every update wait (see marl_agents.trainer.learner_threads).
+# One PyTorch thread per process: two threads beside other work make every update wait (see
+# marl_agents.trainer.learner_threads), while two one-thread processes on two cores each keep their speed alone
+# (measured: rescue_4-large_empty at 21.9 decisions/s beside a lifting_4 run, 17 to 19 alone).
 set -euo pipefail
 runs_root="${1:-$HOME/sim-runs/paper}"
+mkdir -p "$runs_root"
+runs_root="$(cd "$runs_root" && pwd)"  # absolute: the lanes run from the repository root
 cd "$(dirname "$0")/.."
 run() {
   python -m benchmarks.paper --experiments "$@" network=fast torch_threads=1 --runs-root "$runs_root" \
       --results benchmarks/results/paper
 }
-for seeds in 1 2 3 4 5; do
-  run rescue_4-small_empty-ours rescue_4-small_empty-base rescue_4-large_empty-ours rescue_4-large_empty-base \
-      --seeds "$seeds"
-done
-for seeds in 1 2 3; do
-  run lifting_4-large_doors-ours lifting_4-large_doors-base --seeds "$seeds"
-done
+lane_1() {
+  for seeds in 1 2 3 4 5; do
+    run rescue_4-small_empty-ours rescue_4-small_empty-base rescue_4-large_empty-ours rescue_4-large_empty-base \
+        --seeds "$seeds"
+  done
+  for seeds in 1 2 3; do
+    run lifting_4-large_doors-base --seeds "$seeds"
+  done
+}
+lane_2() {
+  for seeds in 1 2 3; do
+    run lifting_4-large_doors-ours --seeds "$seeds"
+  done
+}
+lane_1 > "$runs_root/lane_1.log" 2>&1 &
+first=$!
+lane_2 > "$runs_root/lane_2.log" 2>&1 &
+second=$!
+echo "campaign lanes running: logs in $runs_root/lane_1.log and $runs_root/lane_2.log"
+status=0
+wait "$first" || status=$?
+wait "$second" || status=$?
+[ "$status" -eq 0 ] || { echo "a campaign lane failed (exit $status): see its log" >&2; exit "$status"; }
 python -m benchmarks.tables
