@@ -23,8 +23,12 @@ variances) and the Mann-Whitney U rank test (scipy's "auto" method: exact withou
 8 runs, else the normal approximation with tie and continuity corrections). A p-value is "n/a" where its test is not
 defined: fewer than 2 runs on a side, for Welch both samples constant, for the rank test every value the same.
 
-The curves (``curves_<team>_<layout>.png``) show every run of every method of a row as a thin line and each method's
-mean as a thick one, with the cutoff and the fixed tick as vertical lines.
+Runs made with different Q-networks (``fast`` on the CPU, ``paper`` on a GPU) are never pooled: a (team, layout)
+gets one row per network that made any of its runs, and the cutoff, the cells and the tests of a row use only that
+network's runs.
+
+The curves (``curves_<team>_<layout>_<network>.png``) show every run of every method of a row as a thin line and each
+method's mean as a thick one, with the cutoff and the fixed tick as vertical lines.
 """
 
 from __future__ import annotations
@@ -69,6 +73,26 @@ def load_results(root: Path) -> dict[str, list[dict]]:
         run = json.loads(path.read_text())
         results[run["experiment"]].append(run)
     return dict(results)
+
+
+def network_of(run: Mapping) -> str:
+    """The Q-network that made a run (its config's ``network``)."""
+    try:
+        return str(run["config"]["network"])
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"the result of {run.get('experiment')} seed {run.get('seed')} records no config.network: the tables "
+            "never pool runs of different networks, so every result must name the network that made it"
+        ) from None
+
+
+def by_network(results: Mapping[str, Sequence[Mapping]]) -> dict[str, dict[str, list[Mapping]]]:
+    """``results`` split per network (sorted by name): network -> experiment -> that network's runs."""
+    out: dict[str, dict[str, list[Mapping]]] = defaultdict(lambda: defaultdict(list))
+    for experiment, runs in results.items():
+        for run in runs:
+            out[network_of(run)][experiment].append(run)
+    return {network: dict(out[network]) for network in sorted(out)}
 
 
 def run_curve(run: Mapping) -> np.ndarray:
@@ -182,21 +206,26 @@ def build_table(name: str, results: Mapping[str, Sequence[Mapping]], fixed_cutof
     """
     spec = TABLES[name]
     fixed = fixed_tick(name, fixed_cutoff)
-    cut = cutoffs(results)
+    networks = by_network(results)
+    cut = {network: cutoffs(runs) for network, runs in networks.items()}
     rows = []
     for (team, layout), published in spec["cells"].items():
-        index = cut.get((team, layout))
-        row = {"team": team, "layout": layout, "cutoff_ticks": None if index is None else index * TICK_GRID,
-               "cells": {}, "significance": None}  # fmt: skip
-        for variant in spec["variants"]:
-            runs = results.get(f"{team}-{layout}-{variant}", [])
-            ours = cell_at(runs, index) if runs and index is not None else None
-            at_fixed = cell_at(runs, fixed // TICK_GRID) if runs else None
-            row["cells"][variant] = {"ours": ours, "fixed": at_fixed, "paper": published[variant]}
-        ours_runs, base_runs = (results.get(f"{team}-{layout}-{v}", []) for v in ("ours", "base"))
-        if "base" in spec["variants"] and ours_runs and base_runs and index is not None:
-            row["significance"] = significance(values_at(ours_runs, index), values_at(base_runs, index))
-        rows.append(row)
+        present = [n for n, runs in networks.items() if any(f"{team}-{layout}-{v}" in runs for v in spec["variants"])]
+        for network in present or [None]:  # a row without results says so under no network
+            row_results = networks.get(network, {})
+            index = cut.get(network, {}).get((team, layout))
+            cutoff_ticks = None if index is None else index * TICK_GRID
+            row = {"team": team, "layout": layout, "network": network, "cutoff_ticks": cutoff_ticks, "cells": {},
+                   "significance": None}  # fmt: skip
+            for variant in spec["variants"]:
+                runs = row_results.get(f"{team}-{layout}-{variant}", [])
+                ours = cell_at(runs, index) if runs and index is not None else None
+                at_fixed = cell_at(runs, fixed // TICK_GRID) if runs else None
+                row["cells"][variant] = {"ours": ours, "fixed": at_fixed, "paper": published[variant]}
+            ours_runs, base_runs = (row_results.get(f"{team}-{layout}-{v}", []) for v in ("ours", "base"))
+            if "base" in spec["variants"] and ours_runs and base_runs and index is not None:
+                row["significance"] = significance(values_at(ours_runs, index), values_at(base_runs, index))
+            rows.append(row)
     return {"name": name, "title": spec["title"], "variants": spec["variants"], "rows": rows, "fixed_cutoff": fixed}
 
 
@@ -209,7 +238,7 @@ def _significance_cells(test: Significance | None) -> list[str]:
 def to_markdown(table: dict) -> str:
     """The table as markdown: cells at the cutoff beside the paper's, the tests, then the cells at the fixed tick."""
     variants, fixed = table["variants"], table["fixed_cutoff"]
-    head = ["team", "layout", "cutoff (ticks)", *[f"{v}: ours \\| paper" for v in variants],
+    head = ["team", "layout", "network", "cutoff (ticks)", *[f"{v}: ours \\| paper" for v in variants],
             "runs (ours, base)", "Welch p", "rank p", *[f"{v}: at {fixed} ticks" for v in variants]]  # fmt: skip
     lines = [f"## {table['title']}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in table["rows"]:
@@ -220,10 +249,14 @@ def to_markdown(table: dict) -> str:
             cells.append(f"{ours} \\| {c['paper'][0]:.2f} +- {c['paper'][1]:.2f}")
         at_fixed = [row["cells"][v]["fixed"].text() if row["cells"][v]["fixed"] else MISSING for v in variants]
         cutoff = MISSING if row["cutoff_ticks"] is None else str(row["cutoff_ticks"])
-        line = [row["team"], row["layout"], cutoff, *cells, *_significance_cells(row["significance"]), *at_fixed]
+        network = MISSING if row["network"] is None else row["network"]
+        tests = _significance_cells(row["significance"])
+        line = [row["team"], row["layout"], network, cutoff, *cells, *tests, *at_fixed]
         lines.append("| " + " | ".join(line) + " |")
     lines += ["", "Cells: objects gathered, mean +- population std over training runs (runs in brackets), at the "
               f"cutoff (the paper's rule) and at the fixed tick of {fixed} ticks; '{MISSING}': no results. "
+              "Network: the Q-network that made the row's runs (`fast`: ours for the CPU; `paper`: the paper's); "
+              "runs of different networks are never pooled, a layout gets a row per network. "
               "Welch p and rank p: two-sided Welch's t-test and Mann-Whitney U test of ours against base on the "
               f"per-run values at the cutoff; '{NOT_APPLICABLE}': the test is not defined (fewer than 2 runs on a "
               "side; Welch: both samples constant; rank: all values equal)."]  # fmt: skip
@@ -239,7 +272,7 @@ def _variant_key(variant: str) -> tuple[int, str]:
 
 
 def curve_figure(team: str, layout: str, runs_by_variant: Mapping[str, Sequence[Mapping]], cutoff_ticks: int,
-                 fixed_ticks: Sequence[int] = ()) -> Figure:  # fmt: skip
+                 fixed_ticks: Sequence[int] = (), network: str | None = None) -> Figure:  # fmt: skip
     """Objects versus ticks of one (team, layout): every run as a thin line (gid "run"), each method's mean as a thick
     one (gid "mean"), the cutoff (gid "cutoff") and each fixed tick (gid "fixed") as vertical lines.
     """
@@ -272,7 +305,7 @@ def curve_figure(team: str, layout: str, runs_by_variant: Mapping[str, Sequence[
     ax.legend(handles, labels, fontsize=8)
     ax.set_xlabel("simulated ticks (1/240 s)")
     ax.set_ylabel("objects gathered (mean over test episodes)")
-    ax.set_title(f"{team} in {layout}")
+    ax.set_title(f"{team} in {layout}" + (f" ({network} network)" if network else ""))
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
@@ -280,23 +313,30 @@ def curve_figure(team: str, layout: str, runs_by_variant: Mapping[str, Sequence[
 
 def plot_curves(results: Mapping[str, Sequence[Mapping]], output: Path,
                 fixed_ticks: Mapping[tuple[str, str], Sequence[int]] | None = None) -> list[Path]:  # fmt: skip
-    """``curves_<team>_<layout>.png`` per (team, layout) with results (see ``curve_figure``); ``fixed_ticks`` per
-    (team, layout) defaults to the fixed ticks of the tables it is a row of. Returns the files written.
+    """``curves_<team>_<layout>_<network>.png`` per (team, layout, network) with results (see ``curve_figure``);
+    ``fixed_ticks`` per (team, layout) defaults to the fixed ticks of the tables it is a row of. Returns the files
+    written.
     """
     fixed_ticks = row_fixed_ticks() if fixed_ticks is None else fixed_ticks
-    cut = cutoffs(results)
-    groups: dict[tuple[str, str], dict[str, Sequence[Mapping]]] = defaultdict(dict)
-    for experiment in sorted(results):
-        team, layout, variant = split_name(experiment)
-        groups[(team, layout)][variant] = results[experiment]
     paths = []
-    for (team, layout), runs_by_variant in groups.items():
-        fig = curve_figure(team, layout, runs_by_variant, cut[(team, layout)] * TICK_GRID,
-                           fixed_ticks.get((team, layout), ()))  # fmt: skip
-        path = Path(output) / f"curves_{team}_{layout}.png"
-        fig.savefig(path, dpi=110)
-        paths.append(path)
+    for network, network_results in by_network(results).items():
+        cut = cutoffs(network_results)
+        groups: dict[tuple[str, str], dict[str, Sequence[Mapping]]] = defaultdict(dict)
+        for experiment in sorted(network_results):
+            team, layout, variant = split_name(experiment)
+            groups[(team, layout)][variant] = network_results[experiment]
+        paths += [_save_curves(team, layout, network, runs_by_variant, cut[(team, layout)] * TICK_GRID,
+                               fixed_ticks.get((team, layout), ()), output)
+                  for (team, layout), runs_by_variant in groups.items()]  # fmt: skip
     return paths
+
+
+def _save_curves(team: str, layout: str, network: str, runs_by_variant: Mapping[str, Sequence[Mapping]],
+                 cutoff_ticks: int, fixed_ticks: Sequence[int], output: Path) -> Path:  # fmt: skip
+    fig = curve_figure(team, layout, runs_by_variant, cutoff_ticks, fixed_ticks, network)
+    path = Path(output) / f"curves_{team}_{layout}_{network}.png"
+    fig.savefig(path, dpi=110)
+    return path
 
 
 def grid_tick(text: str) -> int:

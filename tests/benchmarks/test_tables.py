@@ -13,9 +13,14 @@ import pytest
 from benchmarks import tables
 
 
-def _run(experiment: str, seed: int, ticks: list[int], objects: list[int]) -> dict:
+def _run(experiment: str, seed: int, ticks: list[int], objects: list[int], network: str = "fast") -> dict:
     episode = {"seed": 0, "ticks": ticks, "objects": objects, "robot_collisions": [0] * len(ticks)}
-    return {"experiment": experiment, "seed": seed, "evaluation": {"episodes": [episode]}}
+    return {
+        "experiment": experiment,
+        "seed": seed,
+        "config": {"network": network},
+        "evaluation": {"episodes": [episode]},
+    }
 
 
 def _write(root, runs: list[dict]):
@@ -58,13 +63,13 @@ def test_cells_are_mean_and_population_std_over_runs(results):
     assert ours["paper"] == (9.56, 0.28) and base["paper"] == (9.08, 0.45)
     assert large["cells"]["ours"]["ours"] is None
     text = tables.to_markdown(table)
-    assert "10.00 +- 0.00 (2) \\| 9.56 +- 0.28" in text and "| rescue_4 | large_empty | - |" in text
+    assert "| fast | 3000 | 10.00 +- 0.00 (2) \\| 9.56 +- 0.28" in text and "| rescue_4 | large_empty | - | - |" in text
 
 
 def test_command_writes_tables_and_curves(results, capsys):
     assert tables.main(["--results", str(results), "--tables", "II"]) == 0
     assert "Table II" in (results / "tables.md").read_text()
-    assert (results / "curves_rescue_4_small_empty.png").stat().st_size > 1000
+    assert (results / "curves_rescue_4_small_empty_fast.png").stat().st_size > 1000
 
 
 def test_the_fixed_tick_column_defaults_per_table_and_the_option_overrides_it(results, capsys):
@@ -75,8 +80,8 @@ def test_the_fixed_tick_column_defaults_per_table_and_the_option_overrides_it(re
     # At tick 1000: ours 5 and 4; base floor(8 * 1000 / 5000) = 1 and floor(6 * 1000 / 3000) = 2.
     row = next(line for line in text.splitlines() if line.startswith("| rescue_4 | small_empty |"))
     assert row.endswith("| 4.50 +- 0.50 (2) | 1.50 +- 0.50 (2) |")
-    assert row.startswith("| rescue_4 | small_empty | 3000 | 10.00 +- 0.00 (2) \\| 9.56 +- 0.28 |")
-    assert "| rescue_4 | large_empty | - | - \\| 19.52 +- 0.21 | - \\| 18.49 +- 0.72 | - | - | - | - | - |" in text
+    assert row.startswith("| rescue_4 | small_empty | fast | 3000 | 10.00 +- 0.00 (2) \\| 9.56 +- 0.28 |")
+    assert "| rescue_4 | large_empty | - | - | - \\| 19.52 +- 0.21 | - \\| 18.49 +- 0.72 | - | - | - | - | - |" in text
     assert tables.main(["--results", str(results), "--tables", "II", "I", "--fixed-cutoff", "2000"]) == 0
     written = (results / "tables.md").read_text()
     assert "| ours: at 2000 ticks | base: at 2000 ticks |" in written and "at 20000 ticks" not in written
@@ -118,6 +123,31 @@ def test_rows_without_a_test_say_why_and_never_print_nan(tmp_path):
     assert "| 1, 2 | n/a | n/a |" in small  # one run of ours: no test
     assert "| - | - | - |" in large  # no base results: nothing to test against
     assert "nan" not in text and "'n/a': the test is not defined" in text
+
+
+def test_runs_of_different_networks_get_rows_of_their_own_and_are_never_pooled(tmp_path):
+    loaded = tables.load_results(_write(tmp_path, [
+        _run("rescue_4-small_empty-ours", 0, [0, 1000], [0, 10]),
+        _run("rescue_4-small_empty-ours", 1, [0, 1000], [0, 8]),
+        _run("rescue_4-small_empty-base", 0, [0, 4000], [0, 8]),
+        _run("rescue_4-small_empty-ours", 2, [0, 500], [0, 10], network="paper"),
+    ]))  # fmt: skip
+    rows = [r for r in tables.build_table("II", loaded)["rows"] if r["layout"] == "small_empty"]
+    assert [r["network"] for r in rows] == ["fast", "paper"]
+    fast, paper = rows
+    # fast: ours' mean (9) first exceeds 9 - 0.5 at tick 1000 (base only at 4000); paper: ours alone, done at 500.
+    assert (fast["cutoff_ticks"], paper["cutoff_ticks"]) == (1000, 500)
+    assert (fast["cells"]["ours"]["ours"].runs, fast["cells"]["ours"]["ours"].mean) == (2, 9.0)
+    assert (paper["cells"]["ours"]["ours"].runs, paper["cells"]["ours"]["ours"].mean) == (1, 10.0)
+    assert paper["cells"]["base"]["ours"] is None and paper["significance"] is None
+    assert fast["significance"].n_ours == 2
+    text = tables.to_markdown(tables.build_table("II", loaded))
+    assert "| rescue_4 | small_empty | paper | 500 | 10.00 +- 0.00 (1) \\|" in text
+    paths = tables.plot_curves(loaded, tmp_path)
+    assert [p.name for p in paths] == ["curves_rescue_4_small_empty_fast.png", "curves_rescue_4_small_empty_paper.png"]
+    unnamed = {"experiment": "rescue_4-small_empty-ours", "seed": 7, "evaluation": {"episodes": []}}
+    with pytest.raises(ValueError, match="rescue_4-small_empty-ours seed 7 records no config.network"):
+        tables.by_network({"rescue_4-small_empty-ours": [unnamed]})
 
 
 def test_significance_of_clearly_different_samples():
@@ -165,7 +195,7 @@ def test_curves_draw_every_run_thin_and_each_mean_thick(results):
                       "thin lines: one run (seed) each"]  # fmt: skip
     assert ax.get_xlabel() == "simulated ticks (1/240 s)" and ax.get_ylabel().startswith("objects gathered")
     paths = tables.plot_curves(loaded, results)
-    assert paths == [results / "curves_rescue_4_small_empty.png"] and paths[0].stat().st_size > 1000
+    assert paths == [results / "curves_rescue_4_small_empty_fast.png"] and paths[0].stat().st_size > 1000
 
 
 def test_paper_suite_presets_and_one_resumable_run(tmp_path):
