@@ -50,7 +50,8 @@ class TrainConfig:
     experiment: str
     """A paper experiment name (``sim_env.experiments()``), e.g. rescue_1-small_empty-base."""
     network: str = "paper"
-    """Q-network: paper (the ResNet-18 FCN, for GPUs), fast (for CPUs) or fast_fullres (the first CPU network)."""
+    """Q-network: paper (the ResNet-18 FCN, for GPUs), fast (for CPUs), fast_fullview (fast seeing the whole map) or
+    fast_fullres (the first CPU network)."""
     total_decisions: int = 160_000
     """The budget in team decisions (env steps), after the warm-up; the paper's per experiment by default."""
     warmup_decisions: int = 4_000

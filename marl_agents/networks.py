@@ -7,7 +7,11 @@ action map, so a flat argmax is an action index in the env's (channel, row, col)
   stages, 24 x 24 x 512 features, 1x1 convolutions with two bilinear x2 upsamplings. About 10 s per batch-32 update
   on two CPU cores; meant for GPUs.
 * ``fast``: a small ResNet U-Net for CPUs between 48 x 48 and 12 x 12; the input enters and the Q-map leaves
-  through an exact 2 x 2 space-to-depth rearrangement, so nothing runs at 96 x 96.
+  through an exact 2 x 2 space-to-depth rearrangement, so nothing runs at 96 x 96. Each Q-value sees the
+  46 x 46 input pixels (0.48 m) around its own.
+* ``fast_fullview``: ``fast`` with two more basic blocks at 6 x 6, so that each Q-value sees the whole 96 x 96 map, as
+  the paper's network's do (its receptive field spans about 150 px): where a door or a far object matters to the
+  value of a pixel 0.3 m from it, ``fast`` cannot see it.
 * ``fast_fullres``: the first CPU network, whose last stage runs at 96 x 96; the learner benchmark's baseline.
 
 BatchNorm layers are ``TargetAwareBatchNorm2d``: they behave as usual, except that when they run with a
@@ -18,6 +22,7 @@ the target network is effectively in eval mode, as in the reference.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -180,7 +185,7 @@ class FastFCN(nn.Module):
 
     lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
 
-    def __init__(self, in_channels: int, out_channels: int, width: int = 16):
+    def __init__(self, in_channels: int, out_channels: int, width: int = 16, full_view: bool = False):
         super().__init__()
         w, s2d = width, 4 * in_channels
         # 48: a 2x2 stride-2 convolution, as a 1x1 on the rearranged input
@@ -195,6 +200,12 @@ class FastFCN(nn.Module):
         self.pixels0 = SpaceToDepthConv2d(s2d, w, 1, bias=False)  # the input again (a sum, not a concatenation)
         self.norm0 = TargetAwareBatchNorm2d(w)
         self.out = nn.Conv2d(w, 4 * out_channels, 1)  # 2 x 2 Q-values per action channel and 48 x 48 cell
+        self.context: nn.Module | None = None
+        if full_view:  # 6 x 6: a stride-2 block and a stride-1 one widen the receptive field from 46 px to the map
+            self.context = nn.Sequential(BasicBlock(4 * w, 8 * w, 2), BasicBlock(8 * w, 8 * w))
+            self.project3 = nn.Conv2d(8 * w, 4 * w, 1, bias=False)
+            self.lateral2 = nn.Conv2d(4 * w, 4 * w, 1, bias=False)
+            self.norm2 = TargetAwareBatchNorm2d(4 * w)
         _init_weights(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -202,6 +213,8 @@ class FastFCN(nn.Module):
         f0 = self.stem(pixels)
         f1 = self.down1(f0)
         f2 = self.down2(f1)
+        if self.context is not None:
+            f2 = F.relu(self.norm2(self.lateral2(f2) + _up(self.project3(self.context(f2)), f2.shape[-2:])))
         y1 = F.relu(self.norm1(self.lateral1(f1) + _up(self.project2(f2), f1.shape[-2:])))
         y0 = F.relu(self.norm0(self.lateral0(f0) + self.pixels0(pixels) + _up(self.project1(y1), f0.shape[-2:])))
         return depth_to_space(self.out(y0))
@@ -242,6 +255,7 @@ class FullResolutionFCN(nn.Module):
 NETWORKS: Registry[Callable[[int, int], nn.Module]] = Registry("network", error=ConfigError)
 NETWORKS.register("paper", PaperFCN)  # the paper's ResNet-18 FCN, for GPUs
 NETWORKS.register("fast", FastFCN)  # the CPU network
+NETWORKS.register("fast_fullview", partial(FastFCN, full_view=True))  # the CPU network that sees the whole map
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline
 
 

@@ -74,7 +74,7 @@ def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
 
 def test_gradients_reach_every_layer_of_both_networks():
     rng = np.random.default_rng(3)
-    for name in ("fast", "paper"):
+    for name in ("fast", "fast_fullview", "paper"):
         net = build_network(name, 3, 2)
         x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
         out = net(x)
@@ -82,6 +82,22 @@ def test_gradients_reach_every_layer_of_both_networks():
         out.square().mean().backward()
         missing = [n for n, p in net.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
         assert not missing, f"{name}: no gradient in {missing}"
+
+
+def _receptive_field(name: str) -> tuple[int, int]:
+    """The rows of the input that reach the centre Q-value: the first and last with a nonzero gradient."""
+    torch.manual_seed(0)
+    net = build_network(name, 3, 2).eval()
+    x = torch.rand(1, 3, 96, 96, requires_grad=True)
+    net(x)[0, 0, 48, 48].backward()
+    rows = torch.nonzero(x.grad[0].abs().sum((0, 2)) > 0)[:, 0]
+    return int(rows.min()), int(rows.max())
+
+
+def test_only_the_fast_network_sees_part_of_the_map():
+    # fast: 46 rows around its own (0.48 m); fast_fullview and the paper's: the whole 96-pixel map.
+    assert _receptive_field("fast") == (22, 67)
+    assert _receptive_field("fast_fullview") == (0, 95) == _receptive_field("paper")
 
 
 def test_fast_network_rearrangements_are_exact_and_keep_pixel_unshuffle_weights():
