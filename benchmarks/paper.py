@@ -5,11 +5,12 @@
     python -m benchmarks.paper --preset rescue --seeds 5 network=fast --backend ray --address auto
 
 Presets are the experiments of the paper's tables: ``foraging`` (Table I), ``rescue`` (Table II), ``comparisons``
-(Table III). Each (experiment, seed) trains in ``<runs-root>/<experiment>/seed_<s>`` (a finished run is skipped, an
-interrupted one resumed from its checkpoint), is evaluated with the paper's protocol (20 seeded test episodes), and
-its result is written to ``<results>/<experiment>/seed_<s>.json``: the config, the commit, the device, the wall time
-and the evaluation. ``python -m benchmarks.tables`` turns those files into the paper's tables. ``--backend ray`` runs
-each (experiment, seed) as a Ray task (``benchmarks.ray_sweep``).
+(Table III). Each (experiment, seed) trains in ``<runs-root>/<experiment>/<network>/seed_<s>`` (a finished run is
+skipped, an interrupted one resumed from its checkpoint), is evaluated with the paper's protocol (20 seeded test
+episodes), and its result is written to ``<results>/<experiment>/<network>/seed_<s>.json``: the config, the commit,
+the device, the wall time and the evaluation. Runs of different networks keep folders and results of their own.
+``python -m benchmarks.tables`` turns those files into the paper's tables. ``--backend ray`` runs each (experiment,
+seed) as a Ray task (``benchmarks.ray_sweep``).
 """
 
 from __future__ import annotations

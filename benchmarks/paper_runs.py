@@ -1,6 +1,9 @@
 """One (experiment, seed) of the paper's suite: train (or resume, or skip), evaluate, and record the result.
 
-``benchmarks.paper`` runs these here, one after another; ``benchmarks.ray_sweep`` runs each as a Ray task.
+``benchmarks.paper`` runs these here, one after another; ``benchmarks.ray_sweep`` runs each as a Ray task. A run is
+kept per network as well, in ``<runs-root>/<experiment>/<network>/seed_<s>`` with its result in
+``<results>/<experiment>/<network>/seed_<s>.json``: a run of one network never resumes, or stands in for, a run of
+another.
 """
 
 from __future__ import annotations
@@ -40,11 +43,20 @@ def device_description(name: str) -> str:
     return f"cpu: {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads"
 
 
+def network_for(experiment: str, overrides: dict[str, Any]) -> str:
+    """The Q-network a run of ``experiment`` with ``overrides`` trains."""
+    return train_config(experiment, **overrides).network
+
+
+def run_folder(runs_root: Path, experiment: str, network: str, seed: int) -> Path:
+    return Path(runs_root) / experiment / network / f"seed_{seed}"
+
+
 def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path,
                        episodes: int | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """Train (or resume, or skip a finished run) and evaluate one (experiment, seed); returns the result record."""
     config = train_config(experiment, **{**overrides, "seed": seed})
-    run_dir = runs_root / experiment / f"seed_{seed}"
+    run_dir = run_folder(runs_root, experiment, config.network, seed)
     start = time.perf_counter()
     _, action = train_or_resume(config, run_dir, progress=progress)
     train_seconds = time.perf_counter() - start
@@ -65,13 +77,13 @@ def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], ru
     }
 
 
-def result_path(results_root: Path, experiment: str, seed: int) -> Path:
-    return results_root / experiment / f"seed_{seed}.json"
+def result_path(results_root: Path, experiment: str, network: str, seed: int) -> Path:
+    return Path(results_root) / experiment / network / f"seed_{seed}.json"
 
 
 def write_result(results_root: Path, result: dict[str, Any]) -> Path:
     """Write one result record atomically (a crash never leaves half a file) and print its summary."""
-    path = result_path(results_root, result["experiment"], result["seed"])
+    path = result_path(results_root, result["experiment"], result["config"]["network"], result["seed"])
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_suffix(".json.tmp")
     partial.write_text(json.dumps(result) + "\n")
@@ -86,7 +98,7 @@ def write_result(results_root: Path, result: dict[str, Any]) -> Path:
 def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path, results_root: Path,
                    episodes: int | None = None) -> Path:  # fmt: skip
     """Train, evaluate and record one (experiment, seed) here; returns the result file (existing ones are kept)."""
-    path = result_path(results_root, experiment, seed)
+    path = result_path(results_root, experiment, network_for(experiment, overrides), seed)
     if path.is_file():
         print(f"[done] {path}")
         return path

@@ -29,7 +29,7 @@ from typing import Any
 
 import ray
 
-from benchmarks.paper_runs import git_commit, result_path, train_and_evaluate, write_result
+from benchmarks.paper_runs import git_commit, network_for, result_path, train_and_evaluate, write_result
 from marl_agents.config import TrainConfig, train_config
 from marl_agents.trainer import uses_worker_processes
 
@@ -47,9 +47,9 @@ def run_resources(config: TrainConfig) -> dict[str, float]:
     }
 
 
-def attempt_path(runs_root: Path, experiment: str, seed: int) -> Path:
+def attempt_path(runs_root: Path, experiment: str, network: str, seed: int) -> Path:
     """Where a task records the node its latest attempt runs on (beside the run folders, on the shared storage)."""
-    return Path(runs_root) / ".ray" / f"{experiment}.seed_{seed}.json"
+    return Path(runs_root) / ".ray" / f"{experiment}.{network}.seed_{seed}.json"
 
 
 @ray.remote
@@ -60,7 +60,7 @@ def _run(experiment: str, seed: int, overrides: dict[str, Any], runs_root: str, 
     if driver_commit and commit and commit != driver_commit:
         raise RuntimeError(f"node {node} runs commit {commit}, the driver {driver_commit}: install the same commit "
                            "on every node")  # fmt: skip
-    marker = attempt_path(Path(runs_root), experiment, seed)
+    marker = attempt_path(Path(runs_root), experiment, network_for(experiment, overrides), seed)
     marker.parent.mkdir(parents=True, exist_ok=True)
     attempt = {"node_id": node, "node_ip": ray.util.get_node_ip_address(), "pid": os.getpid(), "started": time.time()}
     marker.write_text(json.dumps(attempt) + "\n")
@@ -78,12 +78,16 @@ class SweepReport:
     failed: list[tuple[str, int, str]] = field(default_factory=list)
 
 
-def attempt_nodes(runs_root: Path, jobs: Sequence[tuple[str, int]]) -> dict[tuple[str, int], str]:
+Job = tuple[str, int]  # (experiment, seed)
+
+
+def attempt_nodes(runs_root: Path, jobs: Sequence[Job], overrides: dict[str, Any]) -> dict[Job, str]:
     """The node of each job's latest attempt, for the jobs that have started (read from the attempt records)."""
     out = {}
     for experiment, seed in jobs:
+        path = attempt_path(runs_root, experiment, network_for(experiment, overrides), seed)
         try:
-            out[(experiment, seed)] = json.loads(attempt_path(runs_root, experiment, seed).read_text())["node_id"]
+            out[(experiment, seed)] = json.loads(path.read_text())["node_id"]
         except (OSError, ValueError, KeyError):
             continue  # not started yet (or its record is being written)
     return out
@@ -99,9 +103,10 @@ def run_sweep(jobs: Sequence[tuple[str, int]], overrides: dict[str, Any], runs_r
     driver_commit = git_commit()["commit"]
     pending: dict[ray.ObjectRef, tuple[str, int]] = {}
     for experiment, seed in jobs:
-        if result_path(results_root, experiment, seed).is_file():
+        done = result_path(results_root, experiment, network_for(experiment, overrides), seed)
+        if done.is_file():
             report.skipped.append((experiment, seed))
-            print(f"[done] {result_path(results_root, experiment, seed)}")
+            print(f"[done] {done}")
             continue
         resources = run_resources(train_config(experiment, **{**overrides, "seed": seed}))
         options = {"name": f"{experiment} seed {seed}", "max_retries": retries, "retry_exceptions": False}
@@ -121,7 +126,7 @@ def run_sweep(jobs: Sequence[tuple[str, int]], overrides: dict[str, Any], runs_r
                 print(f"[failed] {experiment} seed {seed}: {type(error).__name__}: {str(error)[:500]}")
         if pending and time.monotonic() - last_line >= progress_every_s:
             last_line = time.monotonic()
-            nodes = Counter(node[:8] for node in attempt_nodes(runs_root, list(pending.values())).values())
+            nodes = Counter(node[:8] for node in attempt_nodes(runs_root, list(pending.values()), overrides).values())
             where = ", ".join(f"{n} on node {node}" for node, n in sorted(nodes.items())) or "none yet"
             print(f"[ray] {len(report.written)}/{total} done, {sum(nodes.values())} running ({where}), "
                   f"{len(pending) - sum(nodes.values())} waiting, {len(report.failed)} failed", flush=True)  # fmt: skip

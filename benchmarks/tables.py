@@ -4,6 +4,8 @@ The protocol is docs/behaviour.md#evaluation-protocol.
 
     python -m benchmarks.tables [--results benchmarks/results/paper] [--fixed-cutoff TICKS] [--output DIR]
 
+It reads ``<results>/<experiment>/<network>/seed_<s>.json``, the files ``benchmarks.paper`` writes.
+
 Per run: each test episode's objects-versus-ticks curve on a 100-tick grid (interpolated, floored), edge-padded to
 the longest and averaged over the run's episodes. Per experiment: the mean of its runs' curves.
 
@@ -48,7 +50,7 @@ from scipy import stats
 
 from benchmarks.paper_values import TABLES
 from marl_agents.evaluate import TICK_GRID, mean_curve
-from sim_env.cli import CommandParser
+from sim_env.cli import CommandParser, refuse
 
 if TYPE_CHECKING:  # matplotlib is imported only when plotting
     from matplotlib.figure import Figure
@@ -67,11 +69,24 @@ def split_name(experiment: str) -> tuple[str, str, str]:
 
 
 def load_results(root: Path) -> dict[str, list[dict]]:
-    """``<root>/<experiment>/seed_<s>.json`` files, grouped by experiment name."""
+    """``<root>/<experiment>/<network>/seed_<s>.json`` files, grouped by experiment name.
+
+    A file whose record names another experiment or network than its folders, or one in the layout before results
+    were kept per network (``<experiment>/seed_<s>.json``), is refused by name rather than read into the wrong cell.
+    """
+    root = Path(root)
+    old_layout = sorted(root.glob("*/seed_*.json"))
+    if old_layout:
+        raise ValueError(f"{old_layout[0]} (and {len(old_layout) - 1} more) are in the old layout: move each "
+                         "<experiment>/seed_<s>.json to <experiment>/<network>/seed_<s>.json")  # fmt: skip
     results: dict[str, list[dict]] = defaultdict(list)
-    for path in sorted(Path(root).glob("*/seed_*.json")):
+    for path in sorted(root.glob("*/*/seed_*.json")):
         run = json.loads(path.read_text())
-        results[run["experiment"]].append(run)
+        experiment, network = path.parent.parent.name, path.parent.name
+        if run.get("experiment") != experiment or network_of(run) != network:
+            raise ValueError(f"{path} holds a run of {run.get('experiment')} with the {network_of(run)} network, "
+                             f"not of {experiment} with {network}")  # fmt: skip
+        results[experiment].append(run)
     return dict(results)
 
 
@@ -355,14 +370,18 @@ grid_tick.__name__ = "tick"  # argparse names the type in its message
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = CommandParser(prog="python -m benchmarks.tables", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="folder of <experiment>/seed_*.json")
+    parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS,
+                        help="folder of <experiment>/<network>/seed_*.json")  # fmt: skip
     defaults = ", ".join(f"{ticks} for Table {name}" for name, ticks in FIXED_TICKS.items())
     parser.add_argument("--fixed-cutoff", type=grid_tick, metavar="TICKS",
                         help=f"the tick of the fixed-tick columns of every table (default: {defaults})")  # fmt: skip
     parser.add_argument("--output", type=Path, help="where tables.md and the curves go (default: --results)")
     parser.add_argument("--tables", nargs="+", default=list(TABLES), choices=list(TABLES))
     args = parser.parse_args(argv)
-    results = load_results(args.results)
+    try:
+        results = load_results(args.results)
+    except ValueError as exc:
+        return refuse(parser.prog, exc)
     output = args.output or args.results
     output.mkdir(parents=True, exist_ok=True)
     text = [f"# Paper tables from {sum(len(r) for r in results.values())} runs of {len(results)} experiments", ""]

@@ -30,5 +30,11 @@ def test_campaign_lanes_name_real_experiments_and_never_share_one():
     assert first and second
     assert not (first | second) - set(experiment_names())
     assert not first & second, f"both lanes run {sorted(first & second)}: they would share run folders"
-    assert {"rescue_4-small_empty-ours", "rescue_4-small_empty-base", "rescue_4-large_empty-ours",
-            "rescue_4-large_empty-base", "lifting_4-large_doors-ours", "lifting_4-large_doors-base"} <= first | second
+    assert {
+        "rescue_4-small_empty-ours",
+        "rescue_4-small_empty-base",
+        "rescue_4-large_empty-ours",
+        "rescue_4-large_empty-base",
+        "lifting_4-large_doors-ours",
+        "lifting_4-large_doors-base",
+    } <= first | second

@@ -48,8 +48,8 @@ def test_a_sweep_survives_its_second_node_dying(tmp_path, monkeypatch):
         victim = None
         deadline = time.monotonic() + 240
         while victim is None and time.monotonic() < deadline:  # the run on the second node, once it checkpointed
-            for (experiment, seed), node in ray_sweep.attempt_nodes(runs, JOBS).items():
-                if node == second.node_id and (runs / experiment / f"seed_{seed}" / "checkpoint.pt").is_file():
+            for (experiment, seed), node in ray_sweep.attempt_nodes(runs, JOBS, TINY).items():
+                if node == second.node_id and (runs / experiment / "fast" / f"seed_{seed}" / "checkpoint.pt").is_file():
                     victim = experiment
             time.sleep(0.2)
         assert victim is not None, "no run checkpointed on the second node in time"
@@ -75,9 +75,10 @@ def test_a_sweep_survives_its_second_node_dying(tmp_path, monkeypatch):
     (report,) = reports
     assert report.failed == [] and report.skipped == []
     assert sorted(p.name for p in report.written) == ["seed_0.json", "seed_0.json"]  # each run written once
-    assert sorted(p.parent.name for p in report.written) == sorted(e for e, _ in JOBS)
-    retried = json.loads((results / victim / "seed_0.json").read_text())
+    assert sorted(p.parent.parent.name for p in report.written) == sorted(e for e, _ in JOBS)
+    assert {p.parent.name for p in report.written} == {"fast"}
+    retried = json.loads((results / victim / "fast" / "seed_0.json").read_text())
     assert retried["train"]["action"] == "resumed"  # the retry continued from the dead attempt's checkpoint
     assert retried["ray"]["node_id"] != second.node_id
     assert retried["train"]["decisions"] == 128
-    assert ray_sweep.attempt_nodes(runs, JOBS)[(victim, 0)] != second.node_id  # its last attempt ran elsewhere
+    assert ray_sweep.attempt_nodes(runs, JOBS, TINY)[(victim, 0)] != second.node_id  # its last attempt ran elsewhere

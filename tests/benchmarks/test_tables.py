@@ -25,8 +25,8 @@ def _run(experiment: str, seed: int, ticks: list[int], objects: list[int], netwo
 
 def _write(root, runs: list[dict]):
     for run in runs:
-        folder = root / run["experiment"]
-        folder.mkdir(exist_ok=True)
+        folder = root / run["experiment"] / run["config"]["network"]
+        folder.mkdir(parents=True, exist_ok=True)
         (folder / f"seed_{run['seed']}.json").write_text(json.dumps(run))
     return root
 
@@ -150,6 +150,20 @@ def test_runs_of_different_networks_get_rows_of_their_own_and_are_never_pooled(t
         tables.by_network({"rescue_4-small_empty-ours": [unnamed]})
 
 
+def test_results_in_the_wrong_folder_or_the_old_layout_are_refused_by_name(tmp_path, capsys):
+    root = _write(tmp_path / "misfiled", [_run("rescue_4-small_empty-ours", 0, [0, 1000], [0, 10])])
+    (root / "rescue_4-small_empty-ours" / "fast").rename(root / "rescue_4-small_empty-ours" / "paper")
+    with pytest.raises(ValueError, match="with the fast network, not of rescue_4-small_empty-ours with paper"):
+        tables.load_results(root)
+    old = tmp_path / "old" / "rescue_4-small_empty-ours"
+    old.mkdir(parents=True)
+    (old / "seed_0.json").write_text(json.dumps(_run("rescue_4-small_empty-ours", 0, [0, 1000], [0, 10])))
+    with pytest.raises(ValueError, match="old layout: move each"):
+        tables.load_results(tmp_path / "old")
+    assert tables.main(["--results", str(tmp_path / "old")]) == 2
+    assert "old layout" in capsys.readouterr().err
+
+
 def test_significance_of_clearly_different_samples():
     test = tables.significance([1.0, 2.0, 3.0, 4.0, 5.0], [11.0, 12.0, 13.0, 14.0, 15.0])
     assert (test.n_ours, test.n_base) == (5, 5)
@@ -209,12 +223,21 @@ def test_paper_suite_presets_and_one_resumable_run(tmp_path):
             str(tmp_path / "runs"), "--results", str(tmp_path / "results"), "network=fast", "total_decisions=4",
             "warmup_decisions=2", "batch_size=2", "buffer_size=8", "env.max_cycles=5"]  # fmt: skip
     assert paper.main(args) == 0
-    result = json.loads((tmp_path / "results" / "rescue_1-small_empty-base" / "seed_0.json").read_text())
+    result = json.loads((tmp_path / "results" / "rescue_1-small_empty-base" / "fast" / "seed_0.json").read_text())
     assert result["train"]["action"] == "trained" and result["config"]["network"] == "fast"
     assert result["device"].startswith(("cpu", "cuda")) and "commit" in result
     assert len(result["evaluation"]["episodes"]) == 1
     assert paper.main(args) == 0  # finished: kept as it is
     assert tables.load_results(tmp_path / "results")["rescue_1-small_empty-base"][0]["seed"] == 0
+    # The same experiment and seed with another network is a run of its own: trained, not skipped as done.
+    assert paper.main([a if a != "network=fast" else "network=fast_fullres" for a in args]) == 0
+    other = json.loads(
+        (tmp_path / "results" / "rescue_1-small_empty-base" / "fast_fullres" / "seed_0.json").read_text()
+    )
+    assert other["train"]["action"] == "trained" and other["config"]["network"] == "fast_fullres"
+    assert (tmp_path / "runs" / "rescue_1-small_empty-base" / "fast_fullres" / "seed_0" / "checkpoint.pt").is_file()
+    runs = tables.load_results(tmp_path / "results")["rescue_1-small_empty-base"]
+    assert sorted(tables.network_of(r) for r in runs) == ["fast", "fast_fullres"]
 
 
 def test_a_finished_episode_holds_its_final_count_in_the_mean_curve():
