@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# The reproduction campaign of docs/reproduction.md, resumable, all on the paper's full budget with the fast network.
-# Two lanes run side by side, one process each with one PyTorch thread, one per core:
+# The reproduction campaign of docs/reproduction.md, resumable, all on the paper's full budget: Table II with the fast
+# network, Table I's headline row with fast_fullview (fast's Q-values see 0.48 m of the map, too little to learn
+# lifting_4-large_doors; docs/reproduction.md says what its run did). Two lanes run side by side, one process each
+# with one PyTorch thread, one per core:
 #   lane 1: Table II (rescue_4, both rooms, ours and base) with 5 seeds, then lifting_4-large_doors-base with 3;
-#   lane 2: lifting_4-large_doors-ours with 3 seeds (Table I's headline row).
+#   lane 2: lifting_4-large_doors-ours with 3 seeds.
 # The lanes never share an experiment, so never a run folder. Within a lane the order is seed-major, so every method
 # advances together; a finished run is skipped and an interrupted one resumes from its checkpoint, so run it again
 # after any interruption.
@@ -17,22 +19,24 @@ runs_root="${1:-$HOME/sim-runs/paper}"
 mkdir -p "$runs_root"
 runs_root="$(cd "$runs_root" && pwd)"  # absolute: the lanes run from the repository root
 cd "$(dirname "$0")/.."
-run() {
-  python -m benchmarks.paper --experiments "$@" network=fast torch_threads=1 --runs-root "$runs_root" \
+run() {  # run NETWORK EXPERIMENT... --seeds N
+  local network="$1"
+  shift
+  python -m benchmarks.paper --experiments "$@" network="$network" torch_threads=1 --runs-root "$runs_root" \
       --results benchmarks/results/paper
 }
 lane_1() {
   for seeds in 1 2 3 4 5; do
-    run rescue_4-small_empty-ours rescue_4-small_empty-base rescue_4-large_empty-ours rescue_4-large_empty-base \
-        --seeds "$seeds"
+    run fast rescue_4-small_empty-ours rescue_4-small_empty-base rescue_4-large_empty-ours \
+        rescue_4-large_empty-base --seeds "$seeds"
   done
   for seeds in 1 2 3; do
-    run lifting_4-large_doors-base --seeds "$seeds"
+    run fast_fullview lifting_4-large_doors-base --seeds "$seeds"
   done
 }
 lane_2() {
   for seeds in 1 2 3; do
-    run lifting_4-large_doors-ours --seeds "$seeds"
+    run fast_fullview lifting_4-large_doors-ours --seeds "$seeds"
   done
 }
 lane_1 > "$runs_root/lane_1.log" 2>&1 &

@@ -1,4 +1,5 @@
-"""benchmarks/campaign.sh: valid bash, names only real experiments, and its two lanes never share a run folder."""
+"""benchmarks/campaign.sh: valid bash, names only real experiments and networks, and its two lanes never share a run
+folder."""
 
 import re
 import shutil
@@ -23,6 +24,13 @@ def _lane_experiments(name: str) -> set[str]:
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
 def test_campaign_script_parses():
     subprocess.run(["bash", "-n", str(SCRIPT)], check=True)
+
+
+def test_every_campaign_run_names_a_registered_network():
+    from marl_agents.networks import NETWORKS
+
+    networks = re.findall(r"^\s*run (\S+) ", SCRIPT.read_text(), re.M)
+    assert networks and set(networks) <= set(NETWORKS), networks
 
 
 def test_campaign_lanes_name_real_experiments_and_never_share_one():
