@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import sim_env
+from benchmarks.paper_layout import refuse_old_layout
 from benchmarks.paper_runs import run_experiment
 from benchmarks.paper_values import TABLES
 from marl_agents.config import ConfigError, parse_overrides, train_config
@@ -59,6 +60,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         named = ", ".join(f"{name!r}{did_you_mean(name, sim_env.experiments())}" for name in unknown)
         parser.error(f"unknown experiment(s) {named}; see sim_env.experiments()")
+    try:
+        refuse_old_layout(args.results)
+    except ValueError as exc:
+        return refuse(parser.prog, exc)
     try:
         overrides = parse_overrides(args.overrides)
         for experiment in experiments:

@@ -1,9 +1,7 @@
 """One (experiment, seed) of the paper's suite: train (or resume, or skip), evaluate, and record the result.
 
-``benchmarks.paper`` runs these here, one after another; ``benchmarks.ray_sweep`` runs each as a Ray task. A run is
-kept per network as well, in ``<runs-root>/<experiment>/<network>/seed_<s>`` with its result in
-``<results>/<experiment>/<network>/seed_<s>.json``: a run of one network never resumes, or stands in for, a run of
-another.
+``benchmarks.paper`` runs these here, one after another; ``benchmarks.ray_sweep`` runs each as a Ray task. Where a
+run and its result are kept: ``benchmarks.paper_layout``.
 """
 
 from __future__ import annotations
@@ -18,6 +16,7 @@ from typing import Any
 import torch
 
 import sim_env
+from benchmarks.paper_layout import result_path, run_folder
 from marl_agents.config import train_config
 from marl_agents.evaluate import evaluate_run
 from marl_agents.trainer import resolve_device, train_or_resume
@@ -48,10 +47,6 @@ def network_for(experiment: str, overrides: dict[str, Any]) -> str:
     return train_config(experiment, **overrides).network
 
 
-def run_folder(runs_root: Path, experiment: str, network: str, seed: int) -> Path:
-    return Path(runs_root) / experiment / network / f"seed_{seed}"
-
-
 def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path,
                        episodes: int | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """Train (or resume, or skip a finished run) and evaluate one (experiment, seed); returns the result record."""
@@ -75,10 +70,6 @@ def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], ru
         "versions": {"sim_env": sim_env.__version__, "torch": torch.__version__, "python": platform.python_version()},
         "evaluation": {"summary": evaluation["summary"], "episodes": evaluation["episodes"]},
     }
-
-
-def result_path(results_root: Path, experiment: str, network: str, seed: int) -> Path:
-    return Path(results_root) / experiment / network / f"seed_{seed}.json"
 
 
 def write_result(results_root: Path, result: dict[str, Any]) -> Path:

@@ -29,7 +29,8 @@ from typing import Any
 
 import ray
 
-from benchmarks.paper_runs import git_commit, network_for, result_path, train_and_evaluate, write_result
+from benchmarks.paper_layout import result_path
+from benchmarks.paper_runs import git_commit, network_for, train_and_evaluate, write_result
 from marl_agents.config import TrainConfig, train_config
 from marl_agents.trainer import uses_worker_processes
 

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import stats
 
+from benchmarks.paper_layout import refuse_old_layout
 from benchmarks.paper_values import TABLES
 from marl_agents.evaluate import TICK_GRID, mean_curve
 from sim_env.cli import CommandParser, refuse
@@ -75,10 +76,7 @@ def load_results(root: Path) -> dict[str, list[dict]]:
     were kept per network (``<experiment>/seed_<s>.json``), is refused by name rather than read into the wrong cell.
     """
     root = Path(root)
-    old_layout = sorted(root.glob("*/seed_*.json"))
-    if old_layout:
-        raise ValueError(f"{old_layout[0]} (and {len(old_layout) - 1} more) are in the old layout: move each "
-                         "<experiment>/seed_<s>.json to <experiment>/<network>/seed_<s>.json")  # fmt: skip
+    refuse_old_layout(root)
     results: dict[str, list[dict]] = defaultdict(list)
     for path in sorted(root.glob("*/*/seed_*.json")):
         run = json.loads(path.read_text())

@@ -162,6 +162,20 @@ def test_results_in_the_wrong_folder_or_the_old_layout_are_refused_by_name(tmp_p
         tables.load_results(tmp_path / "old")
     assert tables.main(["--results", str(tmp_path / "old")]) == 2
     assert "old layout" in capsys.readouterr().err
+    # The suite refuses them too, before training: read as missing, they would be trained again.
+    from benchmarks import paper
+
+    runs = tmp_path / "runs"
+    command = [
+        "--experiments",
+        "rescue_4-small_empty-ours",
+        "--results",
+        str(tmp_path / "old"),
+        "--runs-root",
+        str(runs),
+    ]
+    assert paper.main(command) == 2
+    assert "old layout: move each" in capsys.readouterr().err and not runs.exists()
 
 
 def test_significance_of_clearly_different_samples():
