@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The reproduction campaign of docs/reproduction.md, resumable, all on the paper's full budget: Table II with the fast
-# network, Table I's headline row with fast_fullview (fast's Q-values see 0.48 m of the map, too little to learn
-# lifting_4-large_doors; docs/reproduction.md says what its run did). Two lanes run side by side, one process each
-# with one PyTorch thread, one per core:
+# network, Table I's headline row with fast_fullview (fast's lifting_4-large_doors run collapsed into a dither and was
+# stopped; whether fast_fullview learns the row is open: docs/reproduction.md). Two lanes run side by side, one
+# process each with one PyTorch thread, one per core:
 #   lane 1: Table II (rescue_4, both rooms, ours and base) with 5 seeds, then lifting_4-large_doors-base with 3;
 #   lane 2: lifting_4-large_doors-ours with 3 seeds.
 # The lanes never share an experiment, so never a run folder. Within a lane the order is seed-major, so every method
