@@ -11,6 +11,12 @@ ground-truth observations, every robot type and both tasks, and the paper's obse
 
 A change that alters behaviour on purpose must say so in its commit and record the new hashes with ``--write``;
 ``tests/benchmarks/test_behaviour_hashes.py`` checks a subset on every test run.
+
+The hashes are bit-exact, and the env's floating-point results depend on the CPU as well as the libraries' versions:
+numba compiles for the host CPU and numpy and OpenCV pick SIMD paths by its features (an AMD EPYC with AVX2 and a
+Xeon with AVX-512 give different hashes for the same code). So hashes are recorded per platform (the machine and
+the CPU model numba compiles for, ``x86_64-znver3`` say); ``--write`` records or replaces the current platform's and
+keeps the others.
 """
 
 from __future__ import annotations
@@ -48,8 +54,22 @@ def library_versions() -> dict[str, str]:
     return out
 
 
+def numerics_platform() -> str:
+    """``<machine>-<cpu>``: the CPU model numba compiles for, which also decides numpy's and OpenCV's SIMD paths."""
+    import platform
+
+    import llvmlite.binding
+
+    return f"{platform.machine()}-{llvmlite.binding.get_host_cpu_name()}"
+
+
+def recorded_for_platform(recorded: Mapping[str, Any], platform: str | None = None) -> Mapping[str, Any] | None:
+    """The recording (``versions`` and ``hashes``) of ``platform`` (default: this one), or None if there is none."""
+    return recorded.get("platforms", {}).get(platform or numerics_platform())
+
+
 def version_differences(recorded: Mapping[str, Any]) -> list[str]:
-    """``name recorded -> installed`` for each library whose version differs from the recording's."""
+    """``name recorded -> installed`` for each library whose version differs from a platform's recording."""
     now = library_versions()
     return [f"{n} {v} -> {now.get(n)}" for n, v in recorded.get("versions", {}).items() if now.get(n) != v]
 
@@ -146,33 +166,52 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--write", action="store_true", help="record the current hashes as the expected ones")
     parser.add_argument("--expected", type=Path, default=EXPECTED)
     args = parser.parse_args(argv)
-    recorded = json.loads(args.expected.read_text()) if args.expected.is_file() else {"steps": args.steps, "hashes": {}}
-    if not args.write and recorded["steps"] != args.steps:
-        parser.error(f"{args.expected} holds hashes of {recorded['steps']} steps; run with --steps {recorded['steps']}")
+    recorded = json.loads(args.expected.read_text()) if args.expected.is_file() else {"steps": args.steps}
+    platform = numerics_platform()
+    mine = recorded_for_platform(recorded, platform)
+    if not args.write:
+        if mine is None:
+            known = ", ".join(sorted(recorded.get("platforms", {}))) or "none"
+            print(
+                f"{args.expected} holds no hashes for this platform ({platform}; recorded: {known}): the env's "
+                "numbers are bit-exact only on one CPU model; record them with --write on a commit whose behaviour "
+                "is known",
+                file=sys.stderr,
+            )
+            return 2
+        if recorded["steps"] != args.steps:
+            steps = recorded["steps"]
+            parser.error(f"{args.expected} holds hashes of {steps} steps; run with --steps {steps}")
+    elif recorded.get("platforms") and recorded["steps"] != args.steps:
+        parser.error(
+            f"{args.expected} holds other platforms' hashes of {recorded['steps']} steps; "
+            f"record with --steps {recorded['steps']}"
+        )
+    hashes = dict(mine["hashes"]) if mine else {}
     mismatches = []
     for name in args.scenarios:
         start = time.perf_counter()
         digest = fingerprint(SCENARIOS[name], args.steps)
-        expected = recorded["hashes"].get(name)
-        verdict = "recorded" if args.write else ("same" if digest == expected else "DIFFERENT")
-        if not args.write and digest != expected:
+        verdict = "recorded" if args.write else ("same" if digest == hashes.get(name) else "DIFFERENT")
+        if not args.write and digest != hashes.get(name):
             mismatches.append(name)
         print(f"{name}: {digest[:23]}... {verdict} ({time.perf_counter() - start:.1f} s)", flush=True)
-        recorded["hashes"][name] = digest
+        hashes[name] = digest
     if args.write:
         recorded["steps"] = args.steps
-        recorded["versions"] = library_versions()
-        recorded["hashes"] = dict(sorted(recorded["hashes"].items()))
+        platforms = dict(recorded.get("platforms", {}))
+        platforms[platform] = {"versions": library_versions(), "hashes": dict(sorted(hashes.items()))}
+        recorded["platforms"] = dict(sorted(platforms.items()))
         args.expected.write_text(json.dumps(recorded, indent=2) + "\n")
-        print(f"wrote {args.expected}")
+        print(f"wrote {platform}'s hashes to {args.expected}")
         return 0
     if mismatches:
         print(f"behaviour changed in {len(mismatches)} scenario(s): {', '.join(mismatches)}", file=sys.stderr)
-        differences = version_differences(recorded)
+        differences = version_differences(mine)
         if differences:
             print(f"(the hashes were recorded with other library versions: {'; '.join(differences)})", file=sys.stderr)
         return 1
-    print(f"all {len(args.scenarios)} scenarios behave as recorded")
+    print(f"all {len(args.scenarios)} scenarios behave as recorded for {platform}")
     return 0
 
 

@@ -19,6 +19,7 @@ import sim_env
 from benchmarks.paper_layout import result_path, run_folder
 from marl_agents.config import train_config
 from marl_agents.evaluate import evaluate_run
+from marl_agents.learner import Precision
 from marl_agents.trainer import resolve_device, train_or_resume
 
 
@@ -35,11 +36,26 @@ def git_commit() -> dict[str, Any]:
     }
 
 
-def device_description(name: str) -> str:
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``'s where there is one), else the machine's architecture."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return f"{platform.machine()} {value.strip()}"
+    return platform.processor() or platform.machine()
+
+
+def device_description(name: str, amp: bool = True) -> str:
+    """Where a run trained and at what precision: the same config updates in bfloat16 on a CPU with native bfloat16
+    (AMX, AVX512-BF16) and in float32 on one without, and the two learn differently."""
     device = resolve_device(name)
+    dtype = Precision.for_device(device, amp).dtype
+    updates = f"{str(dtype).removeprefix('torch.')} autocast updates" if dtype is not None else "float32 updates"
     if device.type == "cuda":
-        return f"cuda: {torch.cuda.get_device_name(device)}"
-    return f"cpu: {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads"
+        return f"cuda: {torch.cuda.get_device_name(device)}, {updates}"
+    return f"cpu: {cpu_model()}, {torch.get_num_threads()} torch threads, {updates}"
 
 
 def network_for(experiment: str, overrides: dict[str, Any]) -> str:
@@ -61,7 +77,7 @@ def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], ru
         "seed": seed,
         "config": config.to_dict(),
         **git_commit(),
-        "device": device_description(config.device),
+        "device": device_description(config.device, config.amp),
         "train": {
             "action": action,
             "wall_seconds_this_invocation": train_seconds,

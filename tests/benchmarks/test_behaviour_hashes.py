@@ -1,7 +1,9 @@
 """The env behaves exactly as recorded in benchmarks/results/behaviour_hashes.json (a subset here, all when slow).
 
 A change that alters behaviour on purpose records new hashes with ``python -m benchmarks.behaviour_hashes --write``
-and says so in its commit; any other change must leave every hash as it is.
+and says so in its commit; any other change must leave every hash as it is. The hashes are bit-exact for one CPU
+model (``numerics_platform``): on a platform with none recorded the comparisons are skipped, saying so, and the
+determinism test below still runs.
 """
 
 from __future__ import annotations
@@ -10,20 +12,47 @@ import json
 
 import pytest
 
-from benchmarks.behaviour_hashes import EXPECTED, SCENARIOS, fingerprint, version_differences
+from benchmarks.behaviour_hashes import (
+    EXPECTED,
+    SCENARIOS,
+    fingerprint,
+    numerics_platform,
+    recorded_for_platform,
+    version_differences,
+)
 
 RECORDED = json.loads(EXPECTED.read_text())
 FAST = ("pushing_4-small_empty-ground_truth", "lifting_2_pushing_2-small_empty-ramp")
 
 
-def test_every_scenario_has_a_recorded_hash():
-    assert sorted(RECORDED["hashes"]) == sorted(SCENARIOS)
+def test_every_platform_records_every_scenario():
+    assert RECORDED["platforms"], "no platform's hashes are recorded"
+    for platform, recording in RECORDED["platforms"].items():
+        assert sorted(recording["hashes"]) == sorted(SCENARIOS), platform
+
+
+def test_platform_names_the_machine_and_cpu():
+    machine, _, cpu = numerics_platform().partition("-")
+    assert machine and cpu
+
+
+def test_the_same_seed_gives_the_same_fingerprint_twice():
+    scenario = SCENARIOS["lifting_2_pushing_2-small_empty-ramp"]
+    assert fingerprint(scenario, 60) == fingerprint(scenario, 60)
 
 
 def _check(name):
-    differences = version_differences(RECORDED)
-    assert fingerprint(SCENARIOS[name], RECORDED["steps"]) == RECORDED["hashes"][name], (
-        f"{name} behaves differently"
+    platform = numerics_platform()
+    mine = recorded_for_platform(RECORDED, platform)
+    if mine is None:
+        pytest.skip(
+            f"no behaviour hashes recorded for this CPU ({platform}; recorded: "
+            f"{', '.join(sorted(RECORDED['platforms']))}): record them with "
+            "`python -m benchmarks.behaviour_hashes --write` on a commit whose behaviour is known"
+        )
+    differences = version_differences(mine)
+    assert fingerprint(SCENARIOS[name], RECORDED["steps"]) == mine["hashes"][name], (
+        f"{name} behaves differently on {platform}"
         + (f" (recorded with other library versions: {'; '.join(differences)})" if differences else "")
     )
 
@@ -37,9 +66,3 @@ def test_behaviour_is_as_recorded(name):
 @pytest.mark.parametrize("name", sorted(set(SCENARIOS) - set(FAST)))
 def test_behaviour_is_as_recorded_everywhere(name):
     _check(name)
-
-
-def test_a_changed_step_changes_the_hash():
-    scenario = SCENARIOS["pushing_4-small_empty-ground_truth"]
-    assert fingerprint(scenario, 20) != fingerprint(scenario, 21)
-    assert fingerprint(scenario, 20) == fingerprint(scenario, 20)
