@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The reproduction campaign of docs/reproduction.md, resumable, all on the paper's full budget: Table II with the fast
-# network, Table I's headline row with fast_fullview (fast's lifting_4-large_doors run collapsed into a dither and was
-# stopped; whether fast_fullview learns the row is open: docs/reproduction.md). Two lanes run side by side, one
-# process each with one PyTorch thread, one per core:
+# network, Table I's headline row with fast_fullview (fast's lifting_4 runs collapse into a dither that avoids
+# collisions, in small_empty too; fast_fullview's did later; whether either learns the row within the full budget is
+# open: docs/reproduction.md). A lifting_4 run takes 4 to 6 hours of a core without native bfloat16, so the row needs
+# a machine that keeps ~/sim-runs between sessions. Two lanes run side by side, one process each with one PyTorch
+# thread, one per core:
 #   lane 1: Table II (rescue_4, both rooms, ours and base) with 5 seeds, then lifting_4-large_doors-base with 3;
 #   lane 2: lifting_4-large_doors-ours with 3 seeds.
 # The lanes never share an experiment, so never a run folder. Within a lane the order is seed-major, so every method
