@@ -3,7 +3,7 @@
 A change that alters behaviour on purpose records new hashes with ``python -m benchmarks.behaviour_hashes --write``
 and says so in its commit; any other change must leave every hash as it is. The hashes are bit-exact for one CPU
 model (``numerics_platform``): on a platform with none recorded the comparisons are skipped, saying so, and the
-determinism test below still runs.
+last test below (a changed step changes the hash, the same run gives it twice) still runs.
 """
 
 from __future__ import annotations
@@ -36,11 +36,6 @@ def test_platform_names_the_machine_and_cpu():
     assert machine and cpu
 
 
-def test_the_same_seed_gives_the_same_fingerprint_twice():
-    scenario = SCENARIOS["lifting_2_pushing_2-small_empty-ramp"]
-    assert fingerprint(scenario, 60) == fingerprint(scenario, 60)
-
-
 def _check(name):
     platform = numerics_platform()
     mine = recorded_for_platform(RECORDED, platform)
@@ -66,3 +61,10 @@ def test_behaviour_is_as_recorded(name):
 @pytest.mark.parametrize("name", sorted(set(SCENARIOS) - set(FAST)))
 def test_behaviour_is_as_recorded_everywhere(name):
     _check(name)
+
+
+def test_a_changed_step_changes_the_hash():
+    # Runs on every platform: the fingerprint tells one more step apart and is the same twice in one process.
+    scenario = SCENARIOS["pushing_4-small_empty-ground_truth"]
+    assert fingerprint(scenario, 20) != fingerprint(scenario, 21)
+    assert fingerprint(scenario, 20) == fingerprint(scenario, 20)
