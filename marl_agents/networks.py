@@ -220,6 +220,50 @@ class FastFCN(nn.Module):
         return depth_to_space(self.out(y0))
 
 
+class SmoothFCN(nn.Module):
+    """The CPU network that learns lifting teams: ``fast_fullview``'s encoder, a Q-map that is smooth at 96 x 96.
+
+    Encoder as in ``FastFCN(full_view=True)``: the input rearranged into 48 x 48 x 4C, stride-2 basic blocks to
+    24 x 24, 12 x 12 and 6 x 6, so that every Q-value sees the whole map. The decoder adds 1x1 laterals of each
+    encoder feature to the bilinearly upsampled coarser one up to 48 x 48, where a 1x1 convolution gives one Q-value
+    per action channel and cell, and the Q-map is the bilinear x2 upsampling of that. This is the paper network's
+    head in form: its last 1x1 convolution acts on bilinearly upsampled features, and a 1x1 convolution commutes with
+    bilinear interpolation, so the paper's Q-map is a bilinear upsampling of a 48 x 48 one too. Neighbouring targets,
+    nearly the same action, get nearly the same value and learn from each other's data; ``fast``'s head gives each
+    pixel of a 2 x 2 block weights of its own (a checkerboard in its Q-maps).
+    """
+
+    lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 16):
+        super().__init__()
+        w, s2d = width, 4 * in_channels
+        self.stem = nn.Sequential(SpaceToDepthConv2d(s2d, w, 1, bias=False), TargetAwareBatchNorm2d(w), nn.ReLU(True))
+        self.down1 = BasicBlock(w, 2 * w, 2)  # 24
+        self.down2 = BasicBlock(2 * w, 4 * w, 2)  # 12
+        self.context = nn.Sequential(BasicBlock(4 * w, 8 * w, 2), BasicBlock(8 * w, 8 * w))  # 6: the whole map
+        self.project3 = nn.Conv2d(8 * w, 4 * w, 1, bias=False)
+        self.lateral2 = nn.Conv2d(4 * w, 4 * w, 1, bias=False)
+        self.norm2 = TargetAwareBatchNorm2d(4 * w)
+        self.project2 = nn.Conv2d(4 * w, 2 * w, 1, bias=False)
+        self.lateral1 = nn.Conv2d(2 * w, 2 * w, 1, bias=False)
+        self.norm1 = TargetAwareBatchNorm2d(2 * w)
+        self.project1 = nn.Conv2d(2 * w, w, 1, bias=False)
+        self.lateral0 = nn.Conv2d(w, w, 1, bias=False)
+        self.norm0 = TargetAwareBatchNorm2d(w)
+        self.out = nn.Conv2d(w, out_channels, 1)  # one Q-value per action channel and 48 x 48 cell
+        _init_weights(self)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f0 = self.stem(space_to_depth(x))
+        f1 = self.down1(f0)
+        f2 = self.down2(f1)
+        f2 = F.relu(self.norm2(self.lateral2(f2) + _up(self.project3(self.context(f2)), f2.shape[-2:])))
+        y1 = F.relu(self.norm1(self.lateral1(f1) + _up(self.project2(f2), f1.shape[-2:])))
+        y0 = F.relu(self.norm0(self.lateral0(f0) + _up(self.project1(y1), f0.shape[-2:])))
+        return _up(self.out(y0), x.shape[-2:]).contiguous()
+
+
 class FullResolutionFCN(nn.Module):
     """The first ``fast`` network (``fast_fullres``): a small ResNet U-Net whose last stage works at 96 x 96.
 
@@ -256,6 +300,8 @@ NETWORKS: Registry[Callable[[int, int], nn.Module]] = Registry("network", error=
 NETWORKS.register("paper", PaperFCN)  # the paper's ResNet-18 FCN, for GPUs
 NETWORKS.register("fast", FastFCN)  # the CPU network
 NETWORKS.register("fast_fullview", partial(FastFCN, full_view=True))  # the CPU network that sees the whole map
+NETWORKS.register("smooth", SmoothFCN)  # the CPU network that learns lifting teams: whole-map view, smooth Q-map
+NETWORKS.register("smooth_wide", partial(SmoothFCN, width=24))  # smooth at 1.5x the width
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline
 
 
