@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 import sim_env
+from marl_agents.provenance import numerics_platform
 from sim_env.cli import CommandParser, bounded_int
 
 EXPECTED = Path(__file__).parent / "results" / "behaviour_hashes.json"
@@ -52,15 +53,6 @@ def library_versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[name] = "not installed"
     return out
-
-
-def numerics_platform() -> str:
-    """``<machine>-<cpu>``: the CPU model numba compiles for, which also decides numpy's and OpenCV's SIMD paths."""
-    import platform
-
-    import llvmlite.binding
-
-    return f"{platform.machine()}-{llvmlite.binding.get_host_cpu_name()}"
 
 
 def recorded_for_platform(recorded: Mapping[str, Any], platform: str | None = None) -> Mapping[str, Any] | None:

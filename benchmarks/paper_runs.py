@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import platform
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -20,31 +19,8 @@ from benchmarks.paper_layout import result_path, run_folder
 from marl_agents.config import train_config
 from marl_agents.evaluate import evaluate_run
 from marl_agents.learner import Precision
+from marl_agents.provenance import cpu_model, git_commit
 from marl_agents.trainer import resolve_device, train_or_resume
-
-
-def git_commit() -> dict[str, Any]:
-    """The commit of this checkout (the one the code runs from, whatever the working directory)."""
-    root = Path(__file__).resolve().parents[1]
-
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=False).stdout.strip()
-
-    return {
-        "commit": git("rev-parse", "HEAD") or None,
-        "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
-    }
-
-
-def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``'s where there is one), else the machine's architecture."""
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        for line in cpuinfo.read_text(errors="replace").splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name" and value.strip():
-                return f"{platform.machine()} {value.strip()}"
-    return platform.processor() or platform.machine()
 
 
 def device_description(name: str, amp: bool = True) -> str:

@@ -56,6 +56,18 @@ class RunLogger:
                 if isinstance(value, int | float):
                     self._tb.add_scalar(f"episode/{key}", value, row["step"])
 
+    def replay_rows(self, rows: list[dict[str, str]]) -> None:
+        """Show rows written before this logger (a run rebuilt from kept state) in TensorBoard and the progress."""
+        for row in rows:
+            self.recent_objects.append(float(row["objects"]))
+            if self._tb is None:
+                continue
+            for key in ("objects", "simulated_ticks", "robot_collisions", "return", "epsilon", "loss", "td_error"):
+                try:
+                    self._tb.add_scalar(f"episode/{key}", float(row[key]), int(row["step"]))
+                except (KeyError, ValueError):  # an empty cell (no loss before the first update)
+                    continue
+
     def scalars(self, step: int, values: dict[str, float]) -> None:
         if self._tb is not None:
             for key, value in values.items():

@@ -16,12 +16,14 @@ loop.
 
 from __future__ import annotations
 
+import csv
 import os
 import random
 import shutil
 import signal
 import threading
 import time
+import uuid
 import warnings
 from collections import defaultdict
 from collections.abc import Iterator
@@ -36,8 +38,20 @@ from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
 from marl_agents.config import ConfigError, TrainConfig, from_dict, load_config, save_config
+from marl_agents.decision_log import DecisionLog
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
+from marl_agents.kept_state import (
+    DigestRing,
+    RebuildReport,
+    episode_rows,
+    load_kept_state,
+    new_segment,
+    rebuild,
+    release_claim,
+    restore_learners,
+    write_kept_state,
+)
 from marl_agents.logs import RunLogger
 from marl_agents.memory import trim_heap
 from marl_agents.policy import TeamPolicy
@@ -141,9 +155,11 @@ class Trainer:
     """The training loop; ``Trainer(config, run_dir).train()`` or ``Trainer.resume(run_dir).train()``."""
 
     def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tensorboard: bool = True,
-                 _resume_step: int | None = None):  # fmt: skip
+                 keep_to: Path | None = None, _resume_step: int | None = None):  # fmt: skip
         self.config = config
         self.run_dir = Path(run_dir)
+        # Where the kept state goes at every checkpoint besides the run folder (a folder meant to be committed).
+        self.keep_to = None if keep_to is None else Path(keep_to)
         self.progress = progress
         self._tensorboard = tensorboard
         self.device = resolve_device(config.device)  # before the run folder: a refused device leaves nothing
@@ -183,6 +199,14 @@ class Trainer:
         self.step = 0
         self.episodes = 0
         self.update_stats: dict[str, list[float]] = defaultdict(list)
+        # What a kept state needs to rebuild the buffers (marl_agents.kept_state): every decision's action, where
+        # each episode started, the transitions stored per type and each replay slot's digest.
+        self.decisions: DecisionLog | None = DecisionLog()
+        self.stored = {kind: 0 for kind in self.policy.learners}
+        self.digests = {kind: DigestRing(config.buffer_size) for kind in self.policy.learners}
+        self._episode_seen = [-1] * config.num_workers
+        self.run_info: dict[str, Any] = {"run_id": uuid.uuid4().hex, "segments": [new_segment(0)]}
+        self.rebuild_report: RebuildReport | None = None
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="learner") if config.overlap_updates else None
         self._pending: Future | None = None
         self._rate_mark = (0, time.perf_counter())  # (step, time) of the last logged episode, for decisions_per_s
@@ -215,6 +239,52 @@ class Trainer:
             raise
         return trainer
 
+    @classmethod
+    def resume_from_kept(cls, folder: Path, run_dir: Path, config: TrainConfig | None = None, *,
+                         take_over: bool = False, **kwargs: Any) -> Trainer:  # fmt: skip
+        """Continue a run from the kept state in ``folder`` in a fresh ``run_dir``, rebuilding its replay buffers
+        by re-simulating the logged decisions (``marl_agents.kept_state``). Refuses a damaged, foreign, stale or
+        claimed kept state, and a ``run_dir`` that already holds a run, before anything is trained."""
+        kept = load_kept_state(folder, config, take_over=take_over)
+        run_dir = Path(run_dir)
+        if (run_dir / "checkpoint.pt").exists() or (run_dir / "policies").exists():
+            raise CheckpointError(f"{run_dir} already holds a run; resume it with Trainer.resume, or rebuild the kept "
+                                  "state in a fresh folder")  # fmt: skip
+        config = from_dict(kept["config"])
+        step = int(kept["step"])
+        run_dir.mkdir(parents=True, exist_ok=True)
+        rows = episode_rows(kept)
+        with (run_dir / "episodes.csv").open("w", newline="") as f:  # the logs so far, as the run wrote them
+            if rows:
+                writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+        trainer = cls(config, run_dir, _resume_step=step, **kwargs)
+        try:
+            trainer._load_kept(kept, rows)
+        except BaseException:
+            trainer.close()
+            raise
+        return trainer
+
+    def _load_kept(self, kept: dict, rows: list[dict]) -> None:
+        self.step = int(kept["step"])
+        self.episodes = int(kept["episodes"])
+        restore_learners(self, kept)
+        self.update_stats = defaultdict(list, {k: [float(v) for v in vs] for k, vs in kept["update_stats"].items()})
+        self.decisions = DecisionLog.from_state_dict(kept["decisions"])
+        self.stored = {kind: int(n) for kind, n in kept["stored"].items()}
+        self.run_info = kept["run"]
+        report = rebuild(self, kept, lambda res, a: self.policy.stored_state(res.observations[a], res.infos[a]))
+        self.rebuild_report = report
+        # The episode each worker last acted in (the held result's, ended or not); -1 before its first action.
+        self._episode_seen = [h.episode if self.step > k else -1 for k, h in enumerate(self.held)]
+        rebuilt = {"seconds": round(report.seconds, 2), "decisions_replayed": report.decisions_replayed,
+                   "differing_transitions": report.differing}  # fmt: skip
+        self.run_info["segments"].append({**new_segment(self.step), "rebuilt": rebuilt})
+        self.logger.replay_rows(rows)
+        self._set_rng(kept["rng"])
+
     # -- the loop ------------------------------------------------------------------------------------------------
     def train(self) -> Path:
         """Run to the end of the budget; returns the final policy snapshot's path.
@@ -231,6 +301,8 @@ class Trainer:
                 while self.step < cfg.total_steps:
                     if stop.is_set():
                         self.save_checkpoint()
+                        if self.keep_to is not None:  # a clean stop: another machine may take the run on
+                            release_claim(self.keep_to)
                         raise TrainingInterrupted(self.step, self.run_dir / "checkpoint.pt")
                     self._one_step()
                     bar.update(1)
@@ -264,12 +336,17 @@ class Trainer:
         agent = result.ready_agent
         if agent is None:
             raise RuntimeError(f"env worker {k} returned a step with no ready agent and no episode end")
+        if self.decisions is not None and result.episode != self._episode_seen[k]:
+            self.decisions.record_start(k, result.episode, t, self.stored)
+        self._episode_seen[k] = result.episode
         eps = epsilon(t, cfg)
         with self._timed("act"):
             action = self.policy.act(agent, result.observations[agent], result.infos[agent], eps, self.rng,
                                      acts_on_ground_truth_intention(t, cfg))  # fmt: skip
             state = self.policy.stored_state(result.observations[agent], result.infos[agent])
         self.stitchers[k].opened(agent, state, action)
+        if self.decisions is not None:
+            self.decisions.record_action(t, action)
         with self._timed("env"):  # a single env in this process steps here
             self.pool.send(k, {agent: action})
         self.in_flight[k] = True
@@ -339,6 +416,8 @@ class Trainer:
             by_type[self.policy.agent_types[transition.agent]].append(transition)
         for kind, transitions in by_type.items():
             self.policy.learners[kind].store(transitions)
+            self.digests[kind].write(self.stored[kind], transitions)
+            self.stored[kind] += len(transitions)
         self.returns[k] += sum(result.rewards.values())
         if not result.done:
             return result
@@ -397,17 +476,46 @@ class Trainer:
             "returns": list(self.returns),
             "update_stats": {key: list(values) for key, values in self.update_stats.items()},
             "envs": self.pool.snapshots(),
-            "rng": {
-                "numpy_generator": self.rng.bit_generator.state,
-                "numpy_global": _numpy_global_state(),
-                "python": random.getstate(),
-                "torch": torch.get_rng_state(),
-                "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
-            },
+            "rng": self.rng_state(),
+            **self._kept_bookkeeping(),
         }
         path = self.run_dir / "checkpoint.pt"
         save_atomic(payload, path)
+        if self.decisions is not None:  # a run started before decision logs existed has no kept state
+            for folder in (self.run_dir, self.keep_to):
+                if folder is not None:
+                    write_kept_state(self, folder)
         return path
+
+    def rng_state(self) -> dict:
+        return {
+            "numpy_generator": self.rng.bit_generator.state,
+            "numpy_global": _numpy_global_state(),
+            "python": random.getstate(),
+            "torch": torch.get_rng_state(),
+            "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        }
+
+    def _kept_bookkeeping(self) -> dict:
+        self.run_info["segments"][-1]["to_step"] = self.step
+        digests = {kind: torch.from_numpy(ring.values.copy()) for kind, ring in self.digests.items()}
+        out = {"run": self.run_info, "stored": dict(self.stored), "episode_seen": list(self._episode_seen),
+               "digests": digests}  # fmt: skip
+        if self.decisions is not None:
+            out["decisions"] = self.decisions.state_dict()
+        return out
+
+    def _load_bookkeeping(self, payload: dict) -> None:
+        if "run" not in payload:  # a checkpoint from before kept states: it resumes, but keeps no state
+            self.decisions = None
+            return
+        self.run_info = payload["run"]
+        self.run_info["segments"].append(new_segment(self.step))
+        self.stored = {kind: int(n) for kind, n in payload["stored"].items()}
+        self._episode_seen = [int(e) for e in payload["episode_seen"]]
+        for kind, ring in self.digests.items():
+            ring.values[:] = payload["digests"][kind].numpy()
+        self.decisions = DecisionLog.from_state_dict(payload["decisions"]) if "decisions" in payload else None
 
     def _load(self, payload: dict) -> None:
         self.step = int(payload["step"])
@@ -422,7 +530,10 @@ class Trainer:
         self.update_stats = defaultdict(list, {k: [float(v) for v in vs] for k, vs in saved_stats.items()})
         self.held = list(self.pool.restore(payload["envs"]))
         self.in_flight = [False] * self.config.num_workers
-        rng = payload["rng"]
+        self._load_bookkeeping(payload)
+        self._set_rng(payload["rng"])
+
+    def _set_rng(self, rng: dict) -> None:
         self.rng.bit_generator.state = rng["numpy_generator"]
         np.random.set_state(_numpy_global_from(rng["numpy_global"]))
         random.setstate(_tuples(rng["python"]))

@@ -1,0 +1,63 @@
+"""Where a run's numbers come from: the code's commit, the CPU, the numerics platform and the machine.
+
+The env is deterministic per numerics platform (numba compiles for the host CPU, and numpy and OpenCV pick SIMD paths
+by its features), so a result, a behaviour hash or a run's kept state records the platform along with the commit.
+"""
+
+from __future__ import annotations
+
+import platform
+import socket
+import subprocess
+from pathlib import Path
+from typing import Any
+
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def git_commit() -> dict[str, Any]:
+    """The commit of the checkout this code runs from (whatever the working directory), and whether tracked files
+    differ from it; ``commit`` is None outside a git checkout (an installed wheel)."""
+
+    def git(*args: str) -> str:
+        try:
+            done = subprocess.run(["git", *args], cwd=_ROOT, capture_output=True, text=True, check=False)
+        except OSError:  # no git on this machine
+            return ""
+        return done.stdout.strip()
+
+    return {
+        "commit": git("rev-parse", "HEAD") or None,
+        "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
+    }
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``'s where there is one), else the machine's architecture."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return f"{platform.machine()} {value.strip()}"
+    return platform.processor() or platform.machine()
+
+
+def numerics_platform() -> str:
+    """``<machine>-<cpu>``: the CPU model numba compiles for, which also decides numpy's and OpenCV's SIMD paths."""
+    import llvmlite.binding
+
+    return f"{platform.machine()}-{llvmlite.binding.get_host_cpu_name()}"
+
+
+def machine_id() -> str:
+    """This machine's identity: the host name and systemd's machine id (or the boot id), so that two machines with
+    one host name still differ."""
+    for path in (Path("/etc/machine-id"), Path("/proc/sys/kernel/random/boot_id")):
+        try:
+            value = path.read_text().strip()
+        except OSError:
+            continue
+        if value:
+            return f"{socket.gethostname()}/{value[:12]}"
+    return socket.gethostname()
