@@ -22,6 +22,7 @@ import sim_env
 from benchmarks.paper_layout import refuse_old_layout
 from benchmarks.paper_runs import run_experiment
 from benchmarks.paper_values import TABLES
+from marl_agents.checkpoint import CheckpointError
 from marl_agents.config import ConfigError, parse_overrides, train_config
 from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import did_you_mean
@@ -44,6 +45,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--episodes", type=bounded_int(1), help="test episodes per run (default: the config's, 20)")
     parser.add_argument("--runs-root", type=Path, default=DEFAULT_RUNS)
     parser.add_argument("--results", type=Path, default=DEFAULT_RESULTS)
+    parser.add_argument(
+        "--keep-root",
+        type=Path,
+        help="keep each run's state (a few MB) in KEEP_ROOT/<experiment>/<network>/seed_<s> at every "
+        "checkpoint and resume from it when the run folder is gone (benchmarks/runs in the campaign)",
+    )
+    parser.add_argument(
+        "--take-over",
+        action="store_true",
+        help="with --keep-root: resume runs that another machine claimed (only when it is gone)",
+    )
     parser.add_argument("--backend", choices=("local", "ray"), default="local",
                         help="local: one run after another in this process; ray: each run a Ray task")  # fmt: skip
     parser.add_argument("--address", help="with --backend ray: 'auto', 'ray://host:10001' or none to start Ray here")
@@ -78,8 +90,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.address is not None:
             parser.error("--address needs --backend ray")
         for experiment, seed in jobs:
-            run_experiment(experiment, seed, overrides, args.runs_root, args.results, args.episodes)
-    except ConfigError as exc:
+            run_experiment(experiment, seed, overrides, args.runs_root, args.results, args.episodes,
+                           keep_root=args.keep_root, take_over=args.take_over)  # fmt: skip
+    except (ConfigError, CheckpointError) as exc:
         return refuse(parser.prog, exc)
     return 0
 

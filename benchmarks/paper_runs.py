@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import platform
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -40,12 +41,17 @@ def network_for(experiment: str, overrides: dict[str, Any]) -> str:
 
 
 def train_and_evaluate(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path,
-                       episodes: int | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
-    """Train (or resume, or skip a finished run) and evaluate one (experiment, seed); returns the result record."""
+                       episodes: int | None = None, progress: bool = True, keep_root: Path | None = None,
+                       take_over: bool = False) -> dict[str, Any]:  # fmt: skip
+    """Train (or resume, or skip a finished run) and evaluate one (experiment, seed); returns the result record.
+
+    With ``keep_root`` the run keeps its state in ``<keep_root>/<experiment>/<network>/seed_<s>`` at every
+    checkpoint, and resumes from it when its run folder is gone (a fresh machine)."""
     config = train_config(experiment, **{**overrides, "seed": seed})
     run_dir = run_folder(runs_root, experiment, config.network, seed)
+    keep_to = None if keep_root is None else run_folder(keep_root, experiment, config.network, seed)
     start = time.perf_counter()
-    _, action = train_or_resume(config, run_dir, progress=progress)
+    _, action = train_or_resume(config, run_dir, progress=progress, keep_to=keep_to, take_over=take_over)
     train_seconds = time.perf_counter() - start
     evaluation = evaluate_run(run_dir, episodes=episodes, progress=progress)
     return {
@@ -79,10 +85,23 @@ def write_result(results_root: Path, result: dict[str, Any]) -> Path:
 
 
 def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path, results_root: Path,
-                   episodes: int | None = None) -> Path:  # fmt: skip
-    """Train, evaluate and record one (experiment, seed) here; returns the result file (existing ones are kept)."""
-    path = result_path(results_root, experiment, network_for(experiment, overrides), seed)
+                   episodes: int | None = None, keep_root: Path | None = None,
+                   take_over: bool = False) -> Path:  # fmt: skip
+    """Train, evaluate and record one (experiment, seed) here; returns the result file (existing ones are kept).
+
+    The run's kept state (``keep_root``) is removed once its result has landed."""
+    network = network_for(experiment, overrides)
+    path = result_path(results_root, experiment, network, seed)
     if path.is_file():
         print(f"[done] {path}")
         return path
-    return write_result(results_root, train_and_evaluate(experiment, seed, overrides, runs_root, episodes))
+    result = train_and_evaluate(experiment, seed, overrides, runs_root, episodes, keep_root=keep_root,
+                                take_over=take_over)  # fmt: skip
+    written = write_result(results_root, result)
+    if keep_root is not None:
+        kept = run_folder(keep_root, experiment, network, seed)
+        shutil.rmtree(kept, ignore_errors=True)
+        for parent in (kept.parent, kept.parent.parent):  # the network's and the experiment's folders, once empty
+            if parent.is_dir() and not any(parent.iterdir()):
+                parent.rmdir()
+    return written

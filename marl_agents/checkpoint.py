@@ -26,8 +26,22 @@ DIGEST_KEY = "digest"
 REQUIRED_KEYS = {
     "train": ("step", "config", "episodes", "learners", "buffers", "stitchers", "returns", "envs", "rng"),
     "policy": ("step", "config", "channel_names", "policy"),
-    "kept": ("step", "config", "code", "run", "episodes", "learners", "tensors", "rng", "returns", "decisions",
-             "stored", "writers", "digests", "episodes_csv"),
+    "kept": (
+        "step",
+        "config",
+        "code",
+        "run",
+        "episodes",
+        "learners",
+        "tensors",
+        "rng",
+        "returns",
+        "decisions",
+        "stored",
+        "writers",
+        "digests",
+        "episodes_csv",
+    ),
 }
 
 

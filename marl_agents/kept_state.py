@@ -246,6 +246,25 @@ def load_kept_state(folder: Path, config: TrainConfig | None = None, *, take_ove
     return kept
 
 
+def check_claim_for_resume(folder: Path, run_id: str, step: int, *, take_over: bool = False) -> None:
+    """Before resuming run ``run_id`` from a local checkpoint at ``step``: refuse if ``folder``'s claim is another
+    run's, says the run reached a later decision (elsewhere), or is another machine's."""
+    claim = read_claim(folder)
+    if claim is None:
+        return
+    if claim["run_id"] != run_id:
+        raise CheckpointError(f"{folder / CLAIM_NAME} claims run {claim['run_id']}, the run folder holds run {run_id}")
+    if int(claim["step"]) > step:
+        raise CheckpointError(f"the run folder's checkpoint is at decision {step}, but the run moved on to "
+                              f"{claim['step']} on {claim['machine']}: move the folder aside to rebuild from "
+                              f"{folder / KEPT_NAME}")  # fmt: skip
+    if not claim["released"] and claim["machine"] != machine_id() and not take_over:
+        raise CheckpointError(
+            f"run {run_id} is claimed by machine {claim['machine']} (decision {claim['step']}) and "
+            "may still advance there: release it there, or take it over if that machine is gone"
+        )
+
+
 def restore_learners(trainer: Any, kept: Mapping) -> None:
     states = unpack_tensors(kept["learners"], kept["tensors"])
     for kind, learner in trainer.policy.learners.items():

@@ -42,8 +42,10 @@ from marl_agents.decision_log import DecisionLog
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
 from marl_agents.kept_state import (
+    KEPT_NAME,
     DigestRing,
     RebuildReport,
+    check_claim_for_resume,
     episode_rows,
     load_kept_state,
     new_segment,
@@ -219,8 +221,9 @@ class Trainer:
 
     # -- resume --------------------------------------------------------------------------------------------------
     @classmethod
-    def resume(cls, run_dir: Path, **kwargs: Any) -> Trainer:
-        """Continue the run in ``run_dir`` exactly where its last checkpoint left it."""
+    def resume(cls, run_dir: Path, *, take_over: bool = False, **kwargs: Any) -> Trainer:
+        """Continue the run in ``run_dir`` exactly where its last checkpoint left it (refused if ``keep_to``'s claim
+        says the run moved on elsewhere, or another machine holds it)."""
         run_dir = Path(run_dir)
         config = load_config(run_dir / "config.yaml")
         payload = load_checked(run_dir / "checkpoint.pt", kind="train", experiment=config.experiment)
@@ -231,6 +234,9 @@ class Trainer:
         if saved != config:
             diff = sorted(k for k, v in config.to_dict().items() if saved.to_dict()[k] != v)
             raise CheckpointError(f"{run_dir}/config.yaml differs from its checkpoint in {', '.join(diff)}")
+        keep_to = kwargs.get("keep_to")
+        if keep_to is not None and "run" in payload:
+            check_claim_for_resume(Path(keep_to), payload["run"]["run_id"], int(payload["step"]), take_over=take_over)
         trainer = cls(config, run_dir, _resume_step=int(payload["step"]), **kwargs)
         try:
             trainer._load(payload)
@@ -569,19 +575,29 @@ def _tuples(value: Any) -> Any:
     return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
 
 
-def train_or_resume(config: TrainConfig, run_dir: Path, progress: bool = True) -> tuple[Path, str]:
-    """Train ``config`` in ``run_dir``: skip a finished run, resume an interrupted one, else start it.
+def train_or_resume(config: TrainConfig, run_dir: Path, progress: bool = True, keep_to: Path | None = None,
+                    take_over: bool = False) -> tuple[Path, str]:  # fmt: skip
+    """Train ``config`` in ``run_dir``: skip a finished run, resume an interrupted one from its checkpoint or, when
+    the run folder is gone, from the kept state in ``keep_to``, else start it (keeping its state in ``keep_to``).
 
-    Returns the final policy snapshot and what was done (``"skipped"``, ``"resumed"`` or ``"trained"``).
+    Returns the final policy snapshot and what was done (``"skipped"``, ``"resumed"``, ``"rebuilt"`` or
+    ``"trained"``).
     """
     run_dir = Path(run_dir)
     final = policy_path(run_dir, config.total_steps)
     if final.is_file():
         return final, "skipped"
     if (run_dir / "checkpoint.pt").is_file():
-        trainer, action = Trainer.resume(run_dir, progress=progress), "resumed"
+        trainer = Trainer.resume(run_dir, progress=progress, keep_to=keep_to, take_over=take_over)
+        action = "resumed"
+    elif keep_to is not None and (Path(keep_to) / KEPT_NAME).is_file():
+        if run_dir.exists():  # what a killed attempt left before its first checkpoint: nothing to keep
+            shutil.rmtree(run_dir)
+        trainer = Trainer.resume_from_kept(keep_to, run_dir, config, take_over=take_over, progress=progress,
+                                           keep_to=keep_to)  # fmt: skip
+        action = "rebuilt"
     else:
-        trainer, action = Trainer(config, run_dir, progress=progress), "trained"
+        trainer, action = Trainer(config, run_dir, progress=progress, keep_to=keep_to), "trained"
     try:
         return trainer.train(), action
     finally:
