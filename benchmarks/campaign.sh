@@ -1,53 +1,129 @@
 #!/usr/bin/env bash
-# The reproduction campaign of docs/reproduction.md, resumable, all on the paper's full budget: Table II with the fast
-# network, Table I's headline row with fast_fullview (fast's lifting_4 runs collapse into a dither that avoids
-# collisions, in small_empty too; fast_fullview's did later; whether either learns the row within the full budget is
-# open: docs/reproduction.md). A lifting_4 run takes 4 to 6 hours of a core without native bfloat16, so the row needs
-# a machine that keeps ~/sim-runs between sessions. Two lanes run side by side, one process each with one PyTorch
-# thread, one per core:
-#   lane 1: Table II (rescue_4, both rooms, ours and base) with 5 seeds, then lifting_4-large_doors-base with 3;
-#   lane 2: lifting_4-large_doors-ours with 3 seeds.
-# The lanes never share an experiment, so never a run folder. Within a lane the order is seed-major, so every method
-# advances together; a finished run is skipped and an interrupted one resumes from its checkpoint, so run it again
-# after any interruption.
+# The reproduction campaign of docs/reproduction.md on the paper's full budget, carried from machine to machine by
+# each run's kept state (marl_agents.kept_state: a few MB a run, without the replay buffers, which are rebuilt by
+# re-simulating the logged decisions). Table II is complete; this is Table I's first rows with the smooth network.
+# Two lanes run side by side, one process each with one PyTorch thread, one per core:
+#   lane 1: lifting_4-small_empty-ours, then pushing_4-small_empty-ours;
+#   lane 2: lifting_4-small_empty-base, then pushing_4-small_empty-base;
+# seed-major (seeds 0..2 of both first), so every method advances together. The lanes never share an experiment, so
+# never a run folder.
 #
-#     bash benchmarks/campaign.sh [RUNS_ROOT]        (default ~/sim-runs/paper; results in benchmarks/results/paper)
+#     bash benchmarks/campaign.sh start [--take-over]   # run (or resume) both lanes in the background
+#     bash benchmarks/campaign.sh pause                 # stop them cleanly: each run checkpoints, keeps, releases
+#     bash benchmarks/campaign.sh status                # what runs, and each kept run's decision
 #
-# One PyTorch thread per process: two threads beside other work make every update wait (see
-# marl_agents.trainer.learner_threads), while two one-thread processes on two cores each keep their speed alone
-# (measured: rescue_4-large_empty at 21.9 decisions/s beside a lifting_4 run, 17 to 19 alone).
+# Where things live: run folders (with the 150 MB checkpoints, the fast path while the machine lives) under
+# RUNS_ROOT (default ~/sim-runs/paper); each run's kept state under benchmarks/runs/<experiment>/<network>/seed_<s>/
+# in this clone (commit it: git add benchmarks/runs benchmarks/results && git commit); results under
+# benchmarks/results/paper. A run resumes from its checkpoint when its run folder is there, else from its kept state;
+# its kept folder is removed when its result lands. A kept state resumes only under the commit that wrote it: when
+# the kept states name another commit than HEAD, the lanes run from a worktree of that commit (~/sim-campaign-<commit>),
+# reading and writing this clone's benchmarks/runs and benchmarks/results. Each kept folder's claim.json names the
+# machine that advances the run; `pause` releases the claims, and a run claimed by a machine that is gone (one that
+# was not paused) is resumed only with --take-over.
 set -euo pipefail
-runs_root="${1:-$HOME/sim-runs/paper}"
-mkdir -p "$runs_root"
-runs_root="$(cd "$runs_root" && pwd)"  # absolute: the lanes run from the repository root
 cd "$(dirname "$0")/.."
+repo="$(pwd)"
+runs_root="${RUNS_ROOT:-$HOME/sim-runs/paper}"
+keep_root="$repo/benchmarks/runs"
+results="$repo/benchmarks/results/paper"
+take_over=()
+state_dir="$HOME/sim-runs"
+network=smooth
+seeds=3
+
 run() {  # run NETWORK EXPERIMENT... --seeds N
-  local network="$1"
+  local net="$1"
   shift
-  python -m benchmarks.paper --experiments "$@" network="$network" torch_threads=1 --runs-root "$runs_root" \
-      --results benchmarks/results/paper
+  python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 --runs-root "$runs_root" \
+      --results "$results" --keep-root "$keep_root" "${take_over[@]}"
 }
 lane_1() {
-  for seeds in 1 2 3 4 5; do
-    run fast rescue_4-small_empty-ours rescue_4-small_empty-base rescue_4-large_empty-ours \
-        rescue_4-large_empty-base --seeds "$seeds"
+  for s in $(seq 1 "$seeds"); do
+    run "$network" lifting_4-small_empty-ours --seeds "$s"
   done
-  for seeds in 1 2 3; do
-    run fast_fullview lifting_4-large_doors-base --seeds "$seeds"
+  for s in $(seq 1 "$seeds"); do
+    run "$network" pushing_4-small_empty-ours --seeds "$s"
   done
 }
 lane_2() {
-  for seeds in 1 2 3; do
-    run fast_fullview lifting_4-large_doors-ours --seeds "$seeds"
+  for s in $(seq 1 "$seeds"); do
+    run "$network" lifting_4-small_empty-base --seeds "$s"
+  done
+  for s in $(seq 1 "$seeds"); do
+    run "$network" pushing_4-small_empty-base --seeds "$s"
   done
 }
-lane_1 > "$runs_root/lane_1.log" 2>&1 &
-first=$!
-lane_2 > "$runs_root/lane_2.log" 2>&1 &
-second=$!
-echo "campaign lanes running: logs in $runs_root/lane_1.log and $runs_root/lane_2.log"
-status=0
-wait "$first" || status=$?
-wait "$second" || status=$?
-[ "$status" -eq 0 ] || { echo "a campaign lane failed (exit $status): see its log" >&2; exit "$status"; }
-python -m benchmarks.tables
+
+kept_commits() {  # the commits that the kept states were written by, one a line
+  python - "$keep_root" <<'EOF'
+import sys
+from pathlib import Path
+
+import torch
+
+for path in sorted(Path(sys.argv[1]).glob("*/*/seed_*/kept_state.pt")):
+    print(torch.load(path, map_location="cpu", weights_only=True)["code"]["commit"])
+EOF
+}
+
+code_tree() {  # the checkout the lanes must run from: HEAD, or a worktree of the commit the kept states name
+  local commits head
+  commits="$(kept_commits | sort -u)"
+  head="$(git rev-parse HEAD)"
+  if [ -z "$commits" ] || [ "$commits" = "$head" ]; then
+    echo "$repo"
+    return
+  fi
+  if [ "$(echo "$commits" | wc -l)" -gt 1 ]; then
+    echo "campaign: the kept states name several commits ($(echo "$commits" | tr '\n' ' ')); finish or remove" \
+         "the runs of all but one" >&2
+    exit 2
+  fi
+  local tree="$HOME/sim-campaign-${commits:0:12}"
+  [ -d "$tree" ] || git worktree add --detach "$tree" "$commits" >&2
+  echo "$tree"
+}
+
+case "${1:-}" in
+  start)
+    [ "${2:-}" = "--take-over" ] && take_over=(--take-over)
+    mkdir -p "$runs_root" "$keep_root" "$state_dir"
+    tree="$(code_tree)"
+    echo "campaign: code from $tree ($(git -C "$tree" rev-parse --short HEAD)); kept state in $keep_root"
+    cd "$tree"
+    lane_1 > "$runs_root/lane_1.log" 2>&1 &
+    echo $! > "$state_dir/lane_1.pid"
+    lane_2 > "$runs_root/lane_2.log" 2>&1 &
+    echo $! > "$state_dir/lane_2.pid"
+    echo "campaign lanes running: logs in $runs_root/lane_1.log and $runs_root/lane_2.log"
+    ;;
+  pause)
+    # SIGINT to each training process: it finishes the decision, checkpoints, writes its kept state and releases
+    # its claim (marl_agents.trainer), then the lane's loop is stopped with it.
+    for lane in 1 2; do
+      pid_file="$state_dir/lane_$lane.pid"
+      [ -f "$pid_file" ] || continue
+      lane_pid="$(cat "$pid_file")"
+      pkill -INT -P "$lane_pid" -f "benchmarks.paper" || true
+      while pgrep -P "$lane_pid" -f "benchmarks.paper" > /dev/null; do sleep 1; done
+      kill "$lane_pid" 2> /dev/null || true
+      rm -f "$pid_file"
+    done
+    echo "campaign paused; commit benchmarks/runs and benchmarks/results to carry it to the next machine"
+    ;;
+  status)
+    for lane in 1 2; do
+      pid_file="$state_dir/lane_$lane.pid"
+      if [ -f "$pid_file" ] && kill -0 "$(cat "$pid_file")" 2> /dev/null; then echo "lane $lane: running"; else
+        echo "lane $lane: not running"; fi
+    done
+    for claim in "$keep_root"/*/*/seed_*/claim.json; do
+      [ -f "$claim" ] && echo "${claim#"$keep_root"/}: $(tr -d '\n' < "$claim")"
+    done
+    ;;
+  *)
+    echo "usage: bash benchmarks/campaign.sh start [--take-over] | pause | status" >&2
+    exit 2
+    ;;
+esac

@@ -29,8 +29,10 @@ def test_campaign_script_parses():
 def test_every_campaign_run_names_a_registered_network():
     from marl_agents.networks import NETWORKS
 
-    networks = re.findall(r"^\s*run (\S+) ", SCRIPT.read_text(), re.M)
-    assert networks and set(networks) <= set(NETWORKS), networks
+    text = SCRIPT.read_text()
+    networks = {re.search(r"^network=(\S+)$", text, re.M).group(1)}
+    networks |= {n for n in re.findall(r"^\s*run (\S+) ", text, re.M) if not n.startswith('"')}
+    assert networks and networks <= set(NETWORKS), networks
 
 
 def test_campaign_lanes_name_real_experiments_and_never_share_one():
@@ -39,10 +41,19 @@ def test_campaign_lanes_name_real_experiments_and_never_share_one():
     assert not (first | second) - set(experiment_names())
     assert not first & second, f"both lanes run {sorted(first & second)}: they would share run folders"
     assert {
-        "rescue_4-small_empty-ours",
-        "rescue_4-small_empty-base",
-        "rescue_4-large_empty-ours",
-        "rescue_4-large_empty-base",
-        "lifting_4-large_doors-ours",
-        "lifting_4-large_doors-base",
+        "lifting_4-small_empty-ours",
+        "lifting_4-small_empty-base",
+        "pushing_4-small_empty-ours",
+        "pushing_4-small_empty-base",
     } <= first | second
+
+
+def test_every_lane_run_keeps_its_state_in_the_repository():
+    run_function = re.search(r"^run\(\) \{[^\n]*\n(.*?)^\}", SCRIPT.read_text(), re.M | re.S).group(1)
+    assert '--keep-root "$keep_root"' in run_function and 'keep_root="$repo/benchmarks/runs"' in SCRIPT.read_text()
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_campaign_without_a_command_prints_its_usage_and_fails():
+    done = subprocess.run(["bash", str(SCRIPT)], capture_output=True, text=True, check=False)
+    assert done.returncode == 2 and "usage: bash benchmarks/campaign.sh start" in done.stderr
