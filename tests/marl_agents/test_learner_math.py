@@ -74,7 +74,7 @@ def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
 
 def test_gradients_reach_every_layer_of_both_networks():
     rng = np.random.default_rng(3)
-    for name in ("fast", "fast_fullview", "paper"):
+    for name in ("fast", "fast_fullview", "smooth", "paper"):
         net = build_network(name, 3, 2)
         x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
         out = net(x)
@@ -98,6 +98,48 @@ def test_only_the_fast_network_sees_part_of_the_map():
     # fast: 46 rows around its own (0.48 m); fast_fullview and the paper's: the whole 96-pixel map.
     assert _receptive_field("fast") == (22, 67)
     assert _receptive_field("fast_fullview") == (0, 95) == _receptive_field("paper")
+
+
+def test_the_smooth_network_sees_the_whole_map_and_its_own_footprint_from_the_corners():
+    assert _receptive_field("smooth") == (0, 95)
+    # The carrying flag is painted on the robot's own footprint at the map centre: a Q-value at the map's corners
+    # must see it, or "carry it here" and "drive here empty" share one value there.
+    assert _footprint_gradient_from_corners("smooth") > 0.01
+    assert _footprint_gradient_from_corners("fast") == 0.0
+
+
+def _footprint_gradient_from_corners(name: str) -> float:
+    """The smallest, over the four corner Q-values, of the gradient's magnitude on the central 8 x 8 pixels."""
+    torch.manual_seed(0)
+    net = build_network(name, 5, 2).eval()
+    x = torch.rand(1, 5, 96, 96, requires_grad=True)
+    q = net(x)
+    sums = []
+    for row, col in ((2, 2), (2, 93), (93, 2), (93, 93)):
+        x.grad = None
+        q[0, 0, row, col].backward(retain_graph=True)
+        sums.append(float(x.grad[0, :, 44:52, 44:52].abs().sum()))
+    return min(sums)
+
+
+def _block_pattern(name: str) -> float:
+    """The share of a Q-map's non-constant energy at the 2-pixel period, in rows or columns (a 2 x 2 block pattern:
+    each pixel of a block with output weights of its own), averaged over random inputs and both action channels."""
+    torch.manual_seed(0)
+    net = build_network(name, 5, 2)
+    with torch.no_grad():
+        q = net(torch.rand(4, 5, 96, 96)).numpy()
+    shares = []
+    for qmap in q.reshape(-1, 96, 96):
+        power = np.abs(np.fft.fft2(qmap - qmap.mean())) ** 2
+        shares.append((power[48, :].sum() + power[:, 48].sum() - power[48, 48]) / power.sum())
+    return float(np.mean(shares))
+
+
+def test_the_smooth_and_paper_q_maps_have_no_block_pattern_and_fast_ones_do():
+    # Measured: fast 0.13, fast_fullview 0.36, smooth 0.00018, paper 0.00015.
+    assert _block_pattern("smooth") < 0.005 and _block_pattern("paper") < 0.005
+    assert _block_pattern("fast") > 0.05 and _block_pattern("fast_fullview") > 0.05
 
 
 def test_fast_network_rearrangements_are_exact_and_keep_pixel_unshuffle_weights():
