@@ -322,6 +322,8 @@ class Trainer:
                             self.save_checkpoint()
         finally:
             bar.close()
+        if not policy_path(self.run_dir, self.step).is_file():  # a run rebuilt from the kept state of its last step
+            self.save_checkpoint()
         return policy_path(self.run_dir, self.step)
 
     @contextmanager

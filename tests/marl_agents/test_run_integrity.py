@@ -191,6 +191,49 @@ def test_kill_9_at_random_instants_leaves_a_resumable_folder_and_the_same_final_
         assert _episode_rows(killed) == _episode_rows(reference), f"example {example}"
 
 
+def _clean_checkout() -> bool:
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
+                          text=True, check=False)  # fmt: skip
+    return done.returncode == 0 and not done.stdout.strip()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _clean_checkout(), reason="needs a git checkout without uncommitted changes to clone")
+def test_kill_9_then_only_the_kept_state_in_a_fresh_clone_resumes_to_the_same_final_policy(tmp_path):
+    """Killed at drawn instants after its first checkpoint, the run folder then lost: the kept folder alone, resumed
+    in a fresh folder of a fresh clone of this commit, ends with the uninterrupted run's policy and episode log."""
+    root = Path(__file__).resolve().parents[2]
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "clone", "--quiet", str(root), str(clone)], check=True)
+    rng = np.random.default_rng(2027)
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(clone))
+    for example in range(3):
+        total = int(rng.integers(30, 50))
+        overrides = ["network=fast", f"total_decisions={total}", "warmup_decisions=4", "batch_size=4",
+                     "buffer_size=12", f"checkpoint_every={int(rng.integers(5, 12))}", "target_update_every=5",
+                     f"seed={int(rng.integers(0, 1000))}", f"env.max_cycles={int(rng.integers(4, 10))}",
+                     "torch_threads=1"]  # fmt: skip
+        total_steps = total + 4
+        reference, killed, kept = (tmp_path / f"{name}_{example}" for name in ("reference", "killed", "kept"))
+        subprocess.run(_train_command(reference, overrides), env=env, check=True, capture_output=True)
+        proc = subprocess.Popen([*_train_command(killed, overrides), "--keep-to", str(kept)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        while proc.poll() is None and not (kept / "kept_state.pt").is_file():
+            time.sleep(0.02)
+        time.sleep(float(rng.uniform(0.0, 2.0)))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        shutil.rmtree(killed)
+        fresh = tmp_path / f"fresh_{example}"
+        done = subprocess.run([sys.executable, "-m", "marl_agents.train", "--resume-kept", str(kept), "--run-dir",
+                               str(fresh), "--no-progress"], cwd=clone, env=env, capture_output=True, text=True,
+                              timeout=600, check=False)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        _assert_same_tensors(_final_policy(fresh, total_steps), _final_policy(reference, total_steps), "policy")
+        assert _episode_rows(fresh) == _episode_rows(reference), f"example {example}"
+
+
 def test_a_fresh_start_in_a_folder_left_before_its_first_checkpoint_logs_from_the_start(tmp_path):
     clean, left = tmp_path / "clean", tmp_path / "left"
     for run in (clean, left):

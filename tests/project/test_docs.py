@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PAGES = [*sorted((ROOT / "docs").rglob("*.md")), ROOT / "README.md"]
 ENTRY_POINTS = {"marl-train": "marl_agents.train", "marl-eval": "marl_agents.evaluate",
                 "marl-enjoy": "marl_agents.enjoy", "marl-demo": "marl_agents.demo"}  # fmt: skip
-SKIPPED = ("pip", "pytest", "ruff", "cd", "git")
+SKIPPED = ("pip", "pytest", "ruff", "cd", "git", "bash")  # bash: the scripts have tests of their own
 
 
 def _commands() -> list[tuple[str, str]]:
