@@ -50,6 +50,7 @@ DEFAULT_OUTPUT = Path("benchmarks/results/bench_learner.json")
 REFERENCE_BUFFER_BYTES_C4 = 10_000 * 4 * 96 * 96 * 4  # float32 states, s and s' shared: about 1.5 GB
 TRAINING_SPEEDUP_GOAL = 3.0
 PAPER_UPDATE_SPEEDUP_GOAL = 2.0
+SMOOTH_UPDATE_COST_GOAL = 2.0  # the default CPU network's update against fast's, on the same machine
 MEMORY_FRACTION_GOAL = 0.25
 TRAINING_EXPERIMENT = "lifting_4-small_empty-ours"
 CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -246,6 +247,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         results["update_speedup"][network] = ups[f"{network}/cpu/current"] / ups[f"{network}/cpu/baseline"]
     print(f"paper network CPU update, current / baseline: {results['update_speedup']['paper']:.2f}x "
           f"(goal >= {PAPER_UPDATE_SPEEDUP_GOAL:.0f}x)", flush=True)  # fmt: skip
+    # The CPU networks that see the whole map, against fast, in the current mode and in this one run.
+    for network in ("fast_fullview", "smooth"):
+        rate = updates_per_second(network, cpu, args.fast_updates)
+        results["updates_per_s"][f"{network}/cpu/current"] = rate
+        ratio = results["updates_per_s"]["fast/cpu/current"] / rate
+        results.setdefault("update_cost_over_fast", {})[network] = ratio
+        print(f"{network} cpu current: {rate:8.3f} updates/s ({1 / rate:.3f} s per batch-32 update, {ratio:.2f}x "
+              f"fast's; goal for the default CPU network <= {SMOOTH_UPDATE_COST_GOAL:.0f}x)", flush=True)  # fmt: skip
     if torch.cuda.is_available():
         gpu = torch.device("cuda")
         for network in ("fast", "paper"):
