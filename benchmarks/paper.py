@@ -31,7 +31,7 @@ PRESETS = {"foraging": "I", "rescue": "II", "comparisons": "III"}
 DEFAULT_RUNS = Path("runs/paper")
 DEFAULT_RESULTS = Path("benchmarks/results/paper")
 # The suite's network where there is no GPU (the paper's costs seconds per update on a CPU): whole-map view, a smooth
-# Q-map, about 1.6x fast's update (docs/learner.md#networks-paper-fast-fast_fullview-and-smooth).
+# Q-map, about 1.6x fast's update (docs/learner.md (Networks)).
 CPU_NETWORK = "smooth"
 
 
