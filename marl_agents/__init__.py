@@ -18,6 +18,7 @@ import importlib
 _EXPORTS = {
     "CheckpointError": "marl_agents.errors",
     "ConfigError": "marl_agents.errors",
+    "InspectorError": "marl_agents.errors",
     "MarlAgentsError": "marl_agents.errors",
     "WorkerError": "marl_agents.errors",
     "TrainConfig": "marl_agents.config",

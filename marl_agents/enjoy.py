@@ -20,28 +20,12 @@ from tqdm.auto import tqdm
 from marl_agents.checkpoint import CheckpointError
 from marl_agents.config import ConfigError
 from marl_agents.evaluate import EVAL_SEED_OFFSET, load_policy
+from marl_agents.qmaps import q_map_image
 from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import SimEnvError
 from sim_env.infos import team_stats
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
-
-
-def q_map_image(q: np.ndarray, action: int, height: int) -> np.ndarray:
-    """``q`` (C, 96, 96) to an RGB image ``height`` pixels square: max over channels, viridis, action marked."""
-    import matplotlib
-
-    best = q.max(axis=0)
-    lo, hi = float(best.min()), float(best.max())
-    normed = (best - lo) / (hi - lo) if hi > lo else np.zeros_like(best)
-    rgb = (matplotlib.colormaps["viridis"](normed)[..., :3] * 255).astype(np.uint8)
-    image = cv2.resize(rgb, (height, height), interpolation=cv2.INTER_NEAREST)
-    size = q.shape[-1]
-    row, col = divmod(action % (size * size), size)
-    scale = height / size
-    cv2.circle(image, (int((col + 0.5) * scale), int((row + 0.5) * scale)), max(3, height // 60), (255, 60, 60), 2)
-    cv2.putText(image, f"Q in [{lo:.2f}, {hi:.2f}]", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1)
-    return image
 
 
 def record_episode(run_dir: Path, out: Path, seed: int = 0, max_steps: int = 400, progress: bool = True) -> dict:

@@ -17,3 +17,7 @@ class CheckpointError(MarlAgentsError, ValueError):
 
 class WorkerError(MarlAgentsError, RuntimeError):
     """An env worker failed; the message carries the worker's exception."""
+
+
+class InspectorError(MarlAgentsError, ValueError):
+    """``marl-inspect`` refused an input: an unknown target, a click outside the map, an action out of turn."""

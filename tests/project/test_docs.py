@@ -18,7 +18,8 @@ from marl_agents.config import parse_overrides
 ROOT = Path(__file__).resolve().parents[2]
 PAGES = [*sorted((ROOT / "docs").rglob("*.md")), ROOT / "README.md"]
 ENTRY_POINTS = {"marl-train": "marl_agents.train", "marl-eval": "marl_agents.evaluate",
-                "marl-enjoy": "marl_agents.enjoy", "marl-demo": "marl_agents.demo"}  # fmt: skip
+                "marl-enjoy": "marl_agents.enjoy", "marl-demo": "marl_agents.demo",
+                "marl-inspect": "marl_agents.inspector.server"}  # fmt: skip
 SKIPPED = ("pip", "pytest", "ruff", "cd", "git")
 
 

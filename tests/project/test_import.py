@@ -1,5 +1,6 @@
 """sim_env must stay importable without torch, the learner, the integrations' tools (Ray, SuperSuit) or the
-test-only scikit-image; marl_agents without Ray."""
+test-only scikit-image; marl_agents without Ray or the
+browser inspector's web stack."""
 
 import subprocess
 import sys
@@ -13,7 +14,8 @@ def test_importing_sim_env_imports_no_torch():
         "env = sim_env.parallel_env(team='lifting_2_pushing_2', layout='large_doors', intention='line')\n"
         "env.reset(seed=0)\n"
         "env.step({a: 0 for a in env.agents})\n"
-        "unwanted = ('torch', 'torchrl', 'tensordict', 'marl_agents', 'skimage', 'networkx', 'ray', 'supersuit')\n"
+        "unwanted = ('torch', 'torchrl', 'tensordict', 'marl_agents', 'skimage', 'networkx', 'ray', 'supersuit',\n"
+        "            'starlette', 'uvicorn')\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in unwanted)\n"
         "print(bad)\n"
         "sys.exit(1 if bad else 0)\n"
@@ -38,5 +40,16 @@ def test_importing_marl_agents_imports_no_ray():
     # Only the package: TorchRL itself imports Ray's replay-buffer support whenever Ray is installed.
     code = ("import sys, marl_agents\n"
             "sys.exit(1 if any(m.split('.')[0] == 'ray' for m in sys.modules) else 0)\n")  # fmt: skip
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_learner_never_imports_the_browser_inspector():
+    # marl_agents.inspector sits at the package's edge: training, evaluation and marl-enjoy run without its extra.
+    code = ("import sys, marl_agents.trainer, marl_agents.evaluate, marl_agents.enjoy, marl_agents.demo\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('starlette', 'uvicorn', 'selenium')\n"
+            "             or m.startswith('marl_agents.inspector'))\n"
+            "print(bad)\n"
+            "sys.exit(1 if bad else 0)\n")  # fmt: skip
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -17,6 +17,7 @@ PUBLIC_ENV_MODULES = (
     "sim_env.infos",
     "sim_env.integrations",
     "sim_env.registry",
+    "sim_env.rendering",  # the pictures (scene, labelled observation channels), on the API page; marl-inspect shows them
 )
 
 
