@@ -21,6 +21,7 @@ nav:
       - Recipes: recipes.md
       - Reproducing the paper: reproduction.md
       - On a Ray cluster: cluster.md
+      - Inspecting in the browser: inspector.md
   - Ecosystem: ecosystem.md
   - Extending: extending.md
   - Benchmarks: benchmarks.md

@@ -237,3 +237,10 @@ def test_the_command_refuses_bad_input_in_one_line(tmp_path, capsys):
         port = taken.getsockname()[1]
         assert f"port {port} on 127.0.0.1 is in use" in refusal(["rescue_1-small_empty-base", "--port", str(port)])
     assert "out of range" in refusal(["rescue_1-small_empty-base", "--port", "70000"])
+
+
+def test_a_run_folder_without_a_policy_snapshot_is_refused(tiny_run, tmp_path, capsys):
+    (tmp_path / "config.yaml").write_text((tiny_run / "config.yaml").read_text())
+    assert server.main([str(tmp_path), "--port", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "has no policy snapshot" in err

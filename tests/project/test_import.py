@@ -1,6 +1,6 @@
 """sim_env must stay importable without torch, the learner, the integrations' tools (Ray, SuperSuit) or the
-test-only scikit-image; marl_agents without Ray or the
-browser inspector's web stack."""
+test-only scikit-image; marl_agents without Ray or the browser
+inspector's web stack."""
 
 import subprocess
 import sys
