@@ -7,6 +7,7 @@
     nox -s bench_learner                  # learner updates/s, replay memory, training decisions/s
     nox -s behaviour                      # the env's seeded behaviour against the recorded hashes (-- --write)
     nox -s lower_bounds                   # the fast tests on the oldest admitted dependency versions
+    nox -s inspector                      # marl-inspect's tests, in headless Chromium too (installed when missing)
 
 Environments are reused when they exist (``reuse_existing_virtualenvs`` below); ``nox -r`` (``--reuse-existing``)
 asks for it explicitly and ``nox --no-reuse-existing-virtualenvs`` rebuilds them. Sessions that need torch install
@@ -16,6 +17,7 @@ build); the package's own range admits it, so nothing more is downloaded.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import nox
@@ -54,6 +56,20 @@ def slow(session: nox.Session) -> None:
 LOWEST = ("numpy==1.24.4", "scipy==1.11.4", "numba==0.60.0", "opencv-python-headless==4.8.1.78", "pybullet==3.2.6",
           "gymnasium==1.1.1", "pettingzoo==1.24.3", "torchrl==0.11.1", "tensordict==0.11.0", "matplotlib==3.7.5",
           "contourpy<1.3", "scikit-image==0.22.0", "supersuit==3.11.0")  # fmt: skip
+
+
+@nox.session(python=PYTHON)
+def inspector(session: nox.Session) -> None:
+    """marl-inspect's handler and browser tests. The browser test drives Debian's chromium and chromium-driver,
+    installed here with apt when missing (as .ci/run does); ``MARL_INSPECT_SCREENSHOT=docs/screenshots/inspector.png``
+    refreshes the documentation's screenshot."""
+    if not (shutil.which("chromium") and shutil.which("chromedriver")):
+        session.run("apt-get", "update", "-qq", external=True)
+        session.run("apt-get", "install", "-y", "-qq", "chromium", "chromium-driver", external=True,
+                    env={"DEBIAN_FRONTEND": "noninteractive"})  # fmt: skip
+    _install_with_torch(session, ".[test]")
+    session.run("pytest", "tests/marl_agents/test_inspector.py", "tests/marl_agents/test_inspector_browser.py",
+                *session.posargs)  # fmt: skip
 
 
 @nox.session(python=PYTHON)

@@ -85,6 +85,8 @@ def _page() -> str:
 def create_app(source: Source, seed: int = 0, max_sessions: int = 8) -> Starlette:
     """The Starlette app serving ``source``; ``app.state.sessions`` is its ``SessionStore``."""
     store = SessionStore(source, seed, max_sessions)
+    closed_message = (f"this inspector session is closed (the server restarted, or more than --max-sessions "
+                      f"{max_sessions} pages were opened since); reload the page")  # fmt: skip
     page = _page()
 
     def error(message: str, status: int = 400) -> JSONResponse:
@@ -107,8 +109,7 @@ def create_app(source: Source, seed: int = 0, max_sessions: int = 8) -> Starlett
         try:
             session = store.get(request.path_params["sid"])
         except UnknownSessionError:
-            return error("this inspector session is closed (the server restarted, or more pages were opened than "
-                         f"--max-sessions {store.max_sessions}); reload the page", 404)  # fmt: skip
+            return error(closed_message, 404)
         try:
             data = await body(request)
         except REFUSED as exc:
@@ -116,6 +117,8 @@ def create_app(source: Source, seed: int = 0, max_sessions: int = 8) -> Starlett
 
         def locked() -> Any:
             with session.lock:
+                if session.closed:  # closed (past --max-sessions) while this request waited for it
+                    return error(closed_message, 404)
                 result = action(session, data)
                 return session.state() if result is None else result
 

@@ -11,6 +11,8 @@ import io
 import numbers
 import threading
 from collections import deque
+from collections.abc import Callable
+from types import EllipsisType
 from typing import Any
 
 import numpy as np
@@ -51,6 +53,7 @@ class InspectorSession:
         self.manual: set[str] = set()
         self.follow: str | None = None  # None: follow whichever agent is ready
         self.version = 0
+        self.closed = False
         self.reset(seed)
 
     # -- episode ---------------------------------------------------------------------------------------------------
@@ -142,23 +145,24 @@ class InspectorSession:
         self._changed()
 
     # -- settings --------------------------------------------------------------------------------------------------
-    def configure(self, follow: str | None = ..., policy: str | None = None, epsilon: float | None = None,
-                  manual: dict[str, bool] | None = None) -> None:  # fmt: skip
-        """Change what is followed (``None``: the ready agent), the policy, epsilon, or hand agents to / from you."""
-        if follow is not ...:
-            if follow is not None:
-                self._check_agent(follow)
-            self.follow = follow
-        if policy is not None:
-            if policy not in self.source.policies:
-                raise InspectorError(f"unknown policy {policy!r}; valid here: {', '.join(self.source.policies)}")
-            self.policy = policy
-        if epsilon is not None:
-            if isinstance(epsilon, bool) or not isinstance(epsilon, numbers.Real) or not 0.0 <= epsilon <= 1.0:
-                raise InspectorError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
-            self.epsilon = float(epsilon)
-        for agent, yours in (manual or {}).items():
+    def configure(self, follow: str | EllipsisType | None = ..., policy: str | None = None,
+                  epsilon: float | None = None, manual: dict[str, bool] | None = None) -> None:  # fmt: skip
+        """Change what is followed (``None``: the ready agent; ``...``: unchanged), the policy, epsilon, or hand agents
+        to you (``manual={agent: True}``) and back. Everything is checked before anything changes."""
+        if follow not in (None, ...):
+            self._check_agent(follow)
+        if policy is not None and policy not in self.source.policies:
+            raise InspectorError(f"unknown policy {policy!r}; valid here: {', '.join(self.source.policies)}")
+        if epsilon is not None and (isinstance(epsilon, bool) or not isinstance(epsilon, numbers.Real)
+                                    or not 0.0 <= epsilon <= 1.0):  # fmt: skip
+            raise InspectorError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
+        for agent in manual or {}:
             self._check_agent(agent)
+        if follow is not ...:
+            self.follow = follow
+        self.policy = policy or self.policy
+        self.epsilon = self.epsilon if epsilon is None else float(epsilon)
+        for agent, yours in (manual or {}).items():
             (self.manual.add if yours else self.manual.discard)(agent)
         self._changed(record=False)
 
@@ -202,38 +206,50 @@ class InspectorSession:
         return self.last_action.get(agent) if not self.infos[agent]["ready"] or self.outcome else None
 
     def picture(self, name: str) -> bytes:
-        """PNG bytes of one panel: scene, observation, action_map, q<channel>, q_scale, frame (cached per state)."""
+        """PNG bytes of one panel of the followed agent (cached until the state changes); ``picture_names()``."""
         if name not in self._pictures:
-            self._pictures[name] = png(self._draw(name))
+            drawers = self._drawers()
+            if name not in drawers:
+                hint = "" if self.source.policy is not None else " (the Q-maps need a trained run)"
+                raise InspectorError(f"no picture {name!r}{hint}; pictures here are: {', '.join(drawers)}")
+            self._pictures[name] = png(drawers[name](self.selected))
         return self._pictures[name]
 
-    def _draw(self, name: str) -> np.ndarray:
-        agent = self.selected
-        if name == "scene":
-            return self.env.render()
-        if name == "observation":
-            return observation_image(self.observations[agent], self.channels)
-        if name == "action_map":
-            last, greedy = self._last_on_this_map(agent), self.greedy(agent)
-            return action_map_image(self.observations[agent], self.channels,
-                                    (last["row"], last["col"]) if last else None,
-                                    (greedy["row"], greedy["col"]) if greedy else None)  # fmt: skip
+    def picture_names(self) -> tuple[str, ...]:
+        return tuple(self._drawers())
+
+    def _drawers(self) -> dict[str, Callable[[str], np.ndarray]]:
+        drawers = {"scene": lambda agent: self.env.render(), "observation": self._observation_picture,
+                   "action_map": self._action_map, "frame": self._frame}  # fmt: skip
+        if self.source.policy is not None:
+            drawers["q_scale"] = lambda agent: colour_bar(*self._q_range(agent), Q_TILE_PX)
+            for c in range(max(self.action_channels.values())):
+                drawers[f"q{c}"] = lambda agent, c=c: self._q_picture(agent, c)
+        return drawers
+
+    def _observation_picture(self, agent: str) -> np.ndarray:
+        return observation_image(self.observations[agent], self.channels)
+
+    def _action_map(self, agent: str) -> np.ndarray:
+        last, greedy = self._last_on_this_map(agent), self.greedy(agent)
+        return action_map_image(self.observations[agent], self.channels, (last["row"], last["col"]) if last else None,
+                                (greedy["row"], greedy["col"]) if greedy else None)  # fmt: skip
+
+    def _frame(self, agent: str) -> np.ndarray:
         q = self.q_values(agent)
-        if name == "frame":
-            action = None if q is None else int(q.argmax())  # the greedy pixel, as marl-enjoy marks the chosen one
-            action_map = action_map_image(self.observations[agent], self.channels) if q is None else None
-            return frame_image(self.env.render(), agent, q, action, action_map)
         if q is None:
-            raise InspectorError(f"no picture {name!r}: the Q-maps need a trained run (this is {self.source.label})")
-        lo, hi = float(q.min()), float(q.max())
-        if name == "q_scale":
-            return colour_bar(lo, hi, Q_TILE_PX)
-        channel = name[1:]
-        if name.startswith("q") and channel.isdigit() and int(channel) < q.shape[0]:
-            greedy = int(q.argmax())
-            return q_map_image(q, greedy, Q_TILE_PX, channel=int(channel), value_range=(lo, hi))
-        raise InspectorError(f"no picture {name!r}; pictures are: scene, observation, action_map, "
-                             f"{', '.join(f'q{c}' for c in range(q.shape[0]))}, q_scale, frame")  # fmt: skip
+            return frame_image(self.env.render(), agent, None, None, self._action_map(agent))
+        return frame_image(self.env.render(), agent, q, int(q.argmax()), None)  # the greedy pixel marked
+
+    def _q_range(self, agent: str) -> tuple[float, float]:
+        q = self.q_values(agent)
+        return float(q.min()), float(q.max())
+
+    def _q_picture(self, agent: str, channel: int) -> np.ndarray:
+        q = self.q_values(agent)
+        if channel >= q.shape[0]:
+            raise InspectorError(f"{agent} has {q.shape[0]} action channel(s); there is no Q-map q{channel}")
+        return q_map_image(q, int(q.argmax()), Q_TILE_PX, channel=channel, value_range=self._q_range(agent))
 
     def episode_gif(self) -> bytes:
         """The episode so far (its latest ``MAX_FRAMES`` states), 8 frames a second."""
@@ -269,4 +285,5 @@ class InspectorSession:
         }  # fmt: skip
 
     def close(self) -> None:
+        self.closed = True
         self.env.close()

@@ -1,6 +1,5 @@
 """sim_env must stay importable without torch, the learner, the integrations' tools (Ray, SuperSuit) or the
-test-only scikit-image; marl_agents without Ray or the browser
-inspector's web stack."""
+test-only scikit-image; marl_agents without Ray."""
 
 import subprocess
 import sys
@@ -40,16 +39,5 @@ def test_importing_marl_agents_imports_no_ray():
     # Only the package: TorchRL itself imports Ray's replay-buffer support whenever Ray is installed.
     code = ("import sys, marl_agents\n"
             "sys.exit(1 if any(m.split('.')[0] == 'ray' for m in sys.modules) else 0)\n")  # fmt: skip
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout + result.stderr
-
-
-def test_the_learner_never_imports_the_browser_inspector():
-    # marl_agents.inspector sits at the package's edge: training, evaluation and marl-enjoy run without its extra.
-    code = ("import sys, marl_agents.trainer, marl_agents.evaluate, marl_agents.enjoy, marl_agents.demo\n"
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('starlette', 'uvicorn', 'selenium')\n"
-            "             or m.startswith('marl_agents.inspector'))\n"
-            "print(bad)\n"
-            "sys.exit(1 if bad else 0)\n")  # fmt: skip
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -17,7 +17,7 @@ PUBLIC_ENV_MODULES = (
     "sim_env.infos",
     "sim_env.integrations",
     "sim_env.registry",
-    "sim_env.rendering",  # the pictures (scene, labelled observation channels), on the API page; marl-inspect shows them
+    "sim_env.rendering",  # the pictures (scene, labelled observation channels) of the API page, shown by marl-inspect
 )
 
 
@@ -88,3 +88,14 @@ def test_the_learner_uses_the_env_through_its_public_modules(package):
                if target == "sim_env" or target.startswith("sim_env.")}  # fmt: skip
     private = sorted(t for t in reached if not any(t == m or t.startswith(m + ".") for m in PUBLIC_ENV_MODULES))
     assert private == []
+
+
+def test_nothing_but_the_inspector_imports_the_inspector_or_its_web_stack():
+    # marl_agents.inspector sits at the package's edge: training, evaluation and marl-enjoy run without its extra.
+    edge = ("marl_agents.inspector", "starlette", "uvicorn", "selenium")
+    graph = {**imports_of("sim_env"), **imports_of("marl_agents"), **imports_of("recipes")}
+    found = sorted(f"{module} imports {target}" for module, targets in graph.items() for target in targets
+                   if not module.startswith("marl_agents.inspector")
+                   and any(target == e or target.startswith(e + ".") for e in edge))  # fmt: skip
+    assert found == []
+    assert "marl_agents.inspector.app" in graph and "starlette" in " ".join(graph["marl_agents.inspector.app"])
