@@ -135,7 +135,7 @@ class InspectorSession:
         row, col = divmod(rest, self.map_size)
         self.last_action[agent] = {"channel": channel, "row": row, "col": col, "by": by, "decision": self.decisions}
         if any(terminations.values()):
-            self.outcome = "terminated: every object is gathered"
+            self.outcome = "terminated: every object is gathered or rescued"
         elif any(truncations.values()):
             self.outcome = "truncated: the inactivity cutoff or max_cycles"
         for name, info in self.infos.items():

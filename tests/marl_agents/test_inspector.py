@@ -244,3 +244,28 @@ def test_a_run_folder_without_a_policy_snapshot_is_refused(tiny_run, tmp_path, c
     assert server.main([str(tmp_path), "--port", "0"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "has no policy snapshot" in err
+
+
+def test_the_end_of_an_episode_is_shown_and_a_further_step_refused():
+    from marl_agents.errors import InspectorError
+    from marl_agents.inspector.sources import Source
+
+    source = Source(
+        "rescue_1, two decisions",
+        lambda: sim_env.parallel_env("rescue_1-small_empty-base", render_mode="rgb_array", max_cycles=2),
+    )
+    session = InspectorSession(source, seed=0)
+    try:
+        session.step()
+        session.step()
+        state = session.state()
+        assert state["outcome"].startswith("truncated") and state["ready"] is None and state["decisions"] == 2
+        assert state["selected"] == "rescue_0" and state["reward_terms"] is not None  # delivered at the end
+        with pytest.raises(InspectorError, match="the episode is over"):
+            session.step()
+        with pytest.raises(InspectorError, match="the episode is over"):
+            session.click("rescue_0", 0, 10, 10)
+        session.reset(0)
+        assert session.state()["outcome"] is None and session.state()["decisions"] == 0
+    finally:
+        session.close()
