@@ -8,6 +8,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from sim_env.errors import ConfigTypeError, InvalidConfigError, UnknownNameError
+from sim_env.intention.communication import CommunicationConfig, make_communication
 from sim_env.intention.encodings import PATH_ENCODINGS
 from sim_env.layouts import LAYOUTS
 from sim_env.perception.cameras import CAMERAS
@@ -85,6 +86,9 @@ class EnvConfig:
         history: add a map of the path the other agents have already travelled in their current actions.
         predicted_intention: leave the intention map out of the observation and return the ground-truth ramp map
             as ``infos[agent]["intention_target"]``, the supervision target of a predicting network.
+        communication: the radio between a broadcast and its receivers (``CommunicationConfig`` or a mapping of its
+            fields: drops, latency, range, ...; docs/communication.md). None, the default, is the paper's perfect
+            channel; a config, even the perfect ``CommunicationConfig()``, adds what each agent received to its infos.
         partial_observations: build each agent's map from its own forward-facing RGB-D camera (the paper's setting);
             False gives every agent the ground-truth map.
         camera: how a capture is produced when ``partial_observations`` is on: ``raycast`` (the default, a 2.5-D
@@ -104,6 +108,7 @@ class EnvConfig:
     intention_channels: str | None = None
     history: bool = False
     predicted_intention: bool = False
+    communication: CommunicationConfig | None = None
     partial_observations: bool = True
     camera: str = "raycast"
     inactivity_cutoff_per_robot: int = 100
@@ -127,6 +132,12 @@ class EnvConfig:
             raise InvalidConfigError(
                 f"predicted_intention predicts the ramp map; it cannot be combined with intention={self.intention!r}"
             )
+        object.__setattr__(self, "communication", make_communication(self.communication))
+        if self.communication is not None and self.communication.age_channel and (
+            self.intention == "none" or self.predicted_intention
+        ):
+            raise InvalidConfigError("communication age_channel draws the received paths beside the intention map; it "
+                                     "needs a path encoding (intention='ramp', ...) without predicted_intention")
         CAMERAS[self.camera]
         outside = sorted({n for n, _ in self.team} - set(task.robot_types))
         if outside:

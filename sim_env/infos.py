@@ -2,7 +2,7 @@
 tests, vector envs) take them as they are; accessors give back the grouped views.
 
 Every step, ``infos[agent]`` holds exactly ``info_keys`` (``intention_target`` only with
-``predicted_intention=True``):
+``predicted_intention=True``, the ``received_*`` and ``messages_*`` keys only with a ``communication`` config):
 
 | key | type | meaning |
 |---|---|---|
@@ -14,6 +14,11 @@ Every step, ``infos[agent]`` holds exactly ``info_keys`` (``intention_target`` o
 | `agent_<stat>` | int, float | this agent's episode statistics (`AGENT_STATS`; `agent_reward` is a float) |
 | `team_<stat>` | int | the team's episode statistics (`TEAM_STATS`); `team_simulated_ticks` is the paper's time axis |
 | `intention_target` | float32 (96, 96) | the supervision target of a predicting network |
+| `received_intention` | float32 (N, 64, 2) | row s: the path of the newest message this agent has received from agent s (agent order), world frame, zero-padded |
+| `received_intention_length` | int64 (N,) | waypoints in each row (0: none received, or the sender said it has no intention) |
+| `received_intention_age` | int64 (N,) | ticks since each row's message was sent; -1 where nothing has arrived from that agent this episode |
+| `messages_received` | int | messages that have arrived at this agent this episode |
+| `messages_lost` | int | messages to this agent this episode that never arrive (dropped, out of range or behind a wall) |
 
 >>> from sim_env import infos
 >>> infos.team_stats(info)["objects_gathered"]        # the grouped views
@@ -34,15 +39,17 @@ MAX_INTENTION_WAYPOINTS = 64
 AGENT_STATS = ("objects", "obstacle_collisions", "robot_collisions", "reward")
 TEAM_STATS = ("objects_gathered", "obstacle_collisions", "robot_collisions", "simulated_ticks", "decisions")
 INTENTION_TARGET = "intention_target"
+RECEIVED_KEYS = ("received_intention", "received_intention_length", "received_intention_age", "messages_received",
+                 "messages_lost")  # fmt: skip
 
 
-def info_keys(predicted_intention: bool = False) -> tuple[str, ...]:
-    """The keys every ``infos[agent]`` holds, in order."""
+def info_keys(predicted_intention: bool = False, communication: bool = False) -> tuple[str, ...]:
+    """The keys every ``infos[agent]`` holds, in order (``communication``: the env has a ``communication`` config)."""
     keys = ("ready", "duration", "intention", "intention_length")
     keys += tuple(f"reward_{t}" for t in REWARD_TERMS)
     keys += tuple(f"agent_{s}" for s in AGENT_STATS)
     keys += tuple(f"team_{s}" for s in TEAM_STATS)
-    return keys + ((INTENTION_TARGET,) if predicted_intention else ())
+    return keys + ((INTENTION_TARGET,) if predicted_intention else ()) + (RECEIVED_KEYS if communication else ())
 
 
 def _group(info: Mapping[str, Any], prefix: str, names: tuple[str, ...]) -> dict[str, Any]:
@@ -71,6 +78,12 @@ def team_stats(info: Mapping[str, Any]) -> dict[str, int]:
 def intention_path(info: Mapping[str, Any]) -> np.ndarray:
     """The agent's broadcast path without its padding: float32 (intention_length, 2), world frame."""
     return info["intention"][: int(info["intention_length"])]
+
+
+def received_paths(info: Mapping[str, Any]) -> dict[int, np.ndarray]:
+    """What one agent has received: sender index -> the path of its newest message (senders heard from only)."""
+    lengths, ages = info["received_intention_length"], info["received_intention_age"]
+    return {s: info["received_intention"][s, : int(lengths[s])] for s in range(len(lengths)) if ages[s] >= 0}
 
 
 def pack_intention(path: np.ndarray) -> tuple[np.ndarray, int]:

@@ -31,8 +31,10 @@ PettingZoo's seed tests, vector envs) take them as they are: ``ready`` (bool), `
 previous decision), ``intention`` (float32 (64, 2) broadcast path, world frame, zero-padded) with
 ``intention_length``, ``reward_<term>`` for each named term, ``agent_<stat>`` (objects, obstacle_collisions,
 robot_collisions, reward) and ``team_<stat>`` (objects_gathered, obstacle_collisions, robot_collisions,
-simulated_ticks, decisions). ``sim_env.infos`` lists them and gives the grouped views (``team_stats(info)``,
-``reward_terms(info)``, ``agent_stats(info)``, ``intention_path(info)``).
+simulated_ticks, decisions); with a ``communication`` config, what the agent received (``received_intention`` with
+its length and age per sender, ``messages_received``, ``messages_lost``). ``sim_env.infos`` lists them and gives the
+grouped views (``team_stats(info)``, ``reward_terms(info)``, ``agent_stats(info)``, ``intention_path(info)``,
+``received_paths(info)``).
 
 ## Starting State
 Random layout offsets, objects and robots per the layout's spawn rules (objects and robots on opposite sides of
@@ -46,6 +48,7 @@ agent's view of the final state.
 
 ## Arguments
 ``team``, ``layout``, ``task``, ``intention``, ``intention_channels``, ``history``, ``predicted_intention``,
+``communication`` (the radio between broadcasts and receivers; None is the paper's perfect one),
 ``partial_observations``, ``inactivity_cutoff_per_robot``, ``max_cycles``, ``rewards``, ``render_mode``; or a
 paper experiment name as the first argument.
 
@@ -80,6 +83,7 @@ from sim_env.errors import (
 )
 from sim_env.geometry.grid import MapGrid
 from sim_env.infos import AGENT_STATS, INTENTION_TARGET, MAX_INTENTION_WAYPOINTS, TEAM_STATS, pack_intention
+from sim_env.intention.channel import simplify_path
 from sim_env.layouts import LAYOUTS
 from sim_env.observation.observer import Observer
 from sim_env.profiling import Profiler
@@ -294,8 +298,28 @@ class SpatialIntentionParallelEnv(ParallelEnv):
             info.update(team)
             if self._predicted:
                 info[INTENTION_TARGET] = self._targets[r.name].copy()
+            if self.config.communication is not None:
+                info.update(self._received_info(r))
             infos[r.name] = info
         return infos
+
+    def _received_info(self, robot) -> dict[str, Any]:
+        """What ``robot`` has received, per sender in agent order (``sim_env.infos``: the ``received_*`` keys)."""
+        inbox = self.sim.received(robot)
+        n = len(inbox)
+        paths = np.zeros((n, MAX_INTENTION_WAYPOINTS, 2), np.float32)
+        lengths, ages = np.zeros(n, np.int64), np.full(n, -1, np.int64)
+        for s, received in enumerate(inbox):
+            if received is None:
+                continue
+            ages[s] = received.age
+            if received.broadcast is not None:
+                path = simplify_path(received.broadcast.path, MAX_INTENTION_WAYPOINTS)
+                paths[s, : len(path)], lengths[s] = path, len(path)
+        channel = self.sim.channel
+        return {"received_intention": paths, "received_intention_length": lengths, "received_intention_age": ages,
+                "messages_received": int(channel.delivered[robot.index]),
+                "messages_lost": int(channel.lost[robot.index])}  # fmt: skip
 
     # -- extras ----------------------------------------------------------------------------------------------
     def state(self) -> np.ndarray:

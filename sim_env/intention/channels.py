@@ -9,15 +9,17 @@ import numpy as np
 
 from sim_env.geometry.grid import MapGrid
 from sim_env.intention.broadcast import Broadcast, remaining_path, travelled_path
-from sim_env.intention.encodings import PATH_ENCODINGS, nonspatial_values, ramp_map, spatial_channels
+from sim_env.intention.encodings import PATH_ENCODINGS, age_map, nonspatial_values, ramp_map, spatial_channels
 
 
 @dataclass(frozen=True)
 class Sender:
-    """Another agent as a receiver sees it: its observed position and its latest broadcast (None when idle)."""
+    """Another agent as a receiver sees it: its observed position, the newest broadcast received from it (None when
+    it has no intention or none has arrived) and that message's age in ticks."""
 
     position: tuple[float, float]
     broadcast: Broadcast | None
+    age: int = 0
 
     @property
     def path(self) -> np.ndarray | None:
@@ -34,6 +36,8 @@ class IntentionInputs:
         history: whether a map of the already-travelled paths comes first.
         predicted: the intention map is left out of the observation (it becomes a supervision target).
         num_others: the number of other agents (one slot each for the baseline channels).
+        age_channel: an ``intention_age`` map follows the intention map: the received paths drawn with their
+            messages' ages (``age_map``), scaled so that ``age_scale_ticks`` is 1.
     """
 
     intention: str = "none"
@@ -41,6 +45,8 @@ class IntentionInputs:
     history: bool = False
     predicted: bool = False
     num_others: int = 0
+    age_channel: bool = False
+    age_scale_ticks: int = 1
 
     @property
     def has_intention_map(self) -> bool:
@@ -52,6 +58,8 @@ class IntentionInputs:
             names.append("history")
         if self.has_intention_map:
             names.append("intention")
+            if self.age_channel:
+                names.append("intention_age")
         if self.channels == "spatial":
             names += [f"intention_slot_{k}" for k in range(self.num_others)]
         elif self.channels == "nonspatial":
@@ -66,7 +74,10 @@ class IntentionInputs:
         if self.history:
             layers.append(ramp_map([travelled_path(s.path, s.position) for s in active], grid))
         if self.has_intention_map:
-            layers.append(PATH_ENCODINGS[self.intention]([remaining_path(s.path, s.position) for s in active], grid))
+            remaining = [remaining_path(s.path, s.position) for s in active]
+            layers.append(PATH_ENCODINGS[self.intention](remaining, grid))
+            if self.age_channel:
+                layers.append(age_map(remaining, [s.age for s in active], grid, self.age_scale_ticks))
         if self.channels == "spatial":
             layers += spatial_channels([None if s.path is None else s.path[-1] for s in senders], grid)
         return layers

@@ -99,6 +99,20 @@ def circle_map(paths: Sequence[np.ndarray], grid: MapGrid, value: float = 1.0, t
     return _thicken(image, thickness, box)
 
 
+def age_map(paths: Sequence[np.ndarray], ages: Sequence[int], grid: MapGrid, scale_ticks: int,
+            thickness: int = 2) -> np.ndarray:  # fmt: skip
+    """Each path drawn at its message's age, ``min(age / scale_ticks, 1)``; where paths overlap the older shows.
+
+    A fresh message (age 0) draws nothing here: the intention map beside it says where its path is.
+    """
+    image = np.zeros(grid.shape, np.float32)
+    for path, age in zip(paths, ages, strict=True):
+        value = min(float(age) / scale_ticks, 1.0)
+        if value > 0:
+            np.maximum(image, binary_map([path], grid, value, thickness), out=image)
+    return image
+
+
 def spatial_channels(targets: Sequence[np.ndarray | None], grid: MapGrid, thickness: int = 2) -> list[np.ndarray]:
     """One map per other agent (closest first): a dot at its selected point, or all zeros when it is idle."""
     return [circle_map([] if t is None else [np.asarray(t)[None]], grid, 1.0, thickness) for t in targets]

@@ -33,8 +33,10 @@ DISTANCE_SCALE = 0.25
 
 
 def intention_inputs(config: EnvConfig) -> IntentionInputs:
+    radio = config.communication
     return IntentionInputs(config.intention, config.intention_channels, config.history, config.predicted_intention,
-                           config.num_robots - 1)  # fmt: skip
+                           config.num_robots - 1, radio is not None and radio.age_channel,
+                           radio.age_scale_ticks if radio is not None else 1)  # fmt: skip
 
 
 def channel_names(config: EnvConfig) -> tuple[str, ...]:
@@ -132,16 +134,25 @@ class Observer:
         return overhead, agents
 
     def senders(self, robot: Robot) -> list[Sender]:
-        """The other agents as ``robot`` sees them, closest first: observed positions and latest broadcasts."""
-        x, y, _ = robot.pose()
+        """The other agents as ``robot`` sees them, closest first: observed positions and the newest message it has
+        received from each (through the env's radio, ``Simulation.received``), with its age."""
+        inbox = self.sim.received(robot)
+        return self._ordered(robot, lambda r: (None, 0) if inbox[r.index] is None else
+                             (inbox[r.index].broadcast, inbox[r.index].age))  # fmt: skip
+
+    def sent(self, robot: Robot) -> list[Sender]:
+        """``senders`` with what the others sent instead of what arrived: the predicted intention's target."""
         broadcasts = self.sim.broadcasts()
+        return self._ordered(robot, lambda r: (broadcasts.get(r.index), 0))
+
+    def _ordered(self, robot: Robot, message) -> list[Sender]:
+        x, y, _ = robot.pose()
         others = []
         for r in self.sim.robots:
             if r is robot:
                 continue
             ox, oy, _ = r.pose()
-            b = broadcasts.get(r.index)
-            others.append((math.hypot(ox - x, oy - y), r.index, Sender((ox, oy), b)))
+            others.append((math.hypot(ox - x, oy - y), r.index, Sender((ox, oy), *message(r))))
         return [s for _, _, s in sorted(others, key=lambda t: t[:2])]
 
     def observe(self, robot: Robot) -> tuple[np.ndarray, np.ndarray | None]:
@@ -163,7 +174,7 @@ class Observer:
         senders = self.senders(robot) if self.intentions.names() or self.intentions.predicted else []
         layers += self.intentions.maps(senders, grid)
         if self.intentions.predicted:
-            layers.append(self.intentions.target(senders, grid))
+            layers.append(self.intentions.target(self.sent(robot), grid))
         size = sim.config.action_map_size
         stack = crop(layers, grid.shape, grid.pixels_per_metre, pose, size)
         distance_channels(stack[2 : self.num_scene], np.array(maxima))

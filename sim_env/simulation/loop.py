@@ -16,6 +16,8 @@ from sim_env.config import EnvConfig
 from sim_env.geometry.grid import MapGrid
 from sim_env.geometry.raster import rasterize_obstacles
 from sim_env.intention.broadcast import Broadcast
+from sim_env.intention.channel import Channel, Received
+from sim_env.intention.communication import CommunicationConfig
 from sim_env.layouts import LAYOUTS, LayoutGeometry, in_receptacle
 from sim_env.layouts.base import OBJECT_HALF
 from sim_env.perception.agent_map import CameraMap, GroundTruthMap
@@ -38,7 +40,7 @@ SETTLE_THRESHOLD = 0.0005
 OBJECT_TOO_HIGH = 0.1 + 0.49 * 2 * OBJECT_HALF  # sitting on top of an obstacle
 OBJECT_TOO_LOW = 0.4 * 2 * OBJECT_HALF  # inside an obstacle or sunk into the floor
 # Named random streams (STYLE §6): adding draws to one never shifts another.
-STREAMS = ("layout", "placement", "throw")
+STREAMS = ("layout", "placement", "throw", "communication")
 
 
 @dataclass
@@ -69,6 +71,9 @@ class Simulation:
         # One camera for the env's life (its fixed tables are built once); ``reset`` reads each episode's scene.
         self.camera = (CAMERAS[config.camera](CameraSpec(), config.pixels_per_metre)
                        if config.partial_observations else None)  # fmt: skip
+        # The radio between broadcasts and receivers (sim_env.intention.channel); None is the paper's perfect one.
+        self.channel = Channel(config.communication or CommunicationConfig(), len(self.names))
+        self._rebroadcast = self.channel.config.rebroadcast_period
 
     # -- episode lifecycle -----------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -78,6 +83,7 @@ class Simulation:
         rngs = dict(zip(STREAMS, (np.random.default_rng(s) for s in episode.spawn(len(STREAMS))), strict=True))
         self.placement_rng = rngs["placement"]
         self.throw_rng = rngs["throw"]
+        communication_rng = rngs["communication"]
 
         self.world.reset()
         self.layout = LAYOUTS[self.config.layout](rngs["layout"], self.has_receptacle)
@@ -109,6 +115,8 @@ class Simulation:
                 index += 1
         self._settle()
         self._build_maps()
+        self.channel.reset(communication_rng, self.grid, self.occupancy)
+        self._on_air = [False] * len(self.robots)  # whether a robot's last message carried an intention
 
         self.ready: Robot | None = None
         self.decisions = 0
@@ -146,7 +154,9 @@ class Simulation:
 
     def apply(self, robot: Robot, action: int) -> None:
         """Start the ready robot's macro-action ``action`` (flat index over (channel, row, col))."""
+        self._sync_channel()
         robot.begin(*unravel_action(action, self.config.action_map_size))
+        self._send(robot, robot.broadcast, self.ticks)
         robot.ticks_since_decision = 0
         self.ready = None
         self.decisions += 1
@@ -160,11 +170,14 @@ class Simulation:
         robots = self.robots
         step = self.profiler.physics_step(self.world.step)
         busy = all(r.state is not RobotState.IDLE for r in robots)
+        period = self._rebroadcast
         while busy:
             step()
             ticks += 1
             for r in robots:
                 busy &= r.tick()
+            if period is not None:
+                self._rebroadcast_due(period, self.ticks + ticks)
         self.ticks += ticks
         self._process_objects(tracked, start)
         self._select_ready()
@@ -276,8 +289,36 @@ class Simulation:
         return self.maps[robot.index].planner
 
     def broadcasts(self) -> dict[int, Broadcast]:
-        """The latest broadcast of every agent still executing its action, by agent index (idle agents: none)."""
+        """The latest broadcast of every agent still executing its action, by agent index (idle agents: none): what
+        was sent, the supervision target of predicted intentions (receivers read ``received``)."""
         return {r.index: r.broadcast for r in self.robots if r.state is not RobotState.IDLE}
+
+    def received(self, robot: Robot) -> list[Received | None]:
+        """Per agent (agent order): the newest message ``robot`` has received from it by now, or None."""
+        self._sync_channel()
+        return self.channel.inbox(robot.index, self.ticks)
+
+    def _positions(self) -> np.ndarray:
+        return np.array([r.pose()[:2] for r in self.robots])
+
+    def _send(self, robot: Robot, broadcast: Broadcast | None, tick: int) -> None:
+        self.channel.send(robot.index, tick, broadcast, self._positions())
+        self._on_air[robot.index] = broadcast is not None
+
+    def _sync_channel(self) -> None:
+        """A robot whose action ended says it has no intention now. Robots only end actions at the last tick of an
+        ``advance`` (or when an episode's end stops them), and no tick passes before the next read, so the message
+        carries the tick it ended at."""
+        for r in self.robots:
+            if self._on_air[r.index] and r.state is RobotState.IDLE:
+                self._send(r, None, self.ticks)
+
+    def _rebroadcast_due(self, period: int, tick: int) -> None:
+        """Every ``period`` ticks of an action the robot resends its intention (robots whose action just ended do
+        not: they say so at the next read)."""
+        for r in self.robots:
+            if r.state is not RobotState.IDLE and r.action_ticks % period == 0:
+                self._send(r, r.broadcast, tick)
 
     def on_periodic_capture(self, robot: Robot) -> None:
         """Every 200 ticks of an action the robot looks again (docs/behaviour.md#motion-controller)."""
