@@ -133,11 +133,15 @@ class EnvConfig:
                 f"predicted_intention predicts the ramp map; it cannot be combined with intention={self.intention!r}"
             )
         object.__setattr__(self, "communication", make_communication(self.communication))
-        if self.communication is not None and self.communication.age_channel and (
-            self.intention == "none" or self.predicted_intention
+        if (
+            self.communication is not None
+            and self.communication.age_channel
+            and (self.intention == "none" or self.predicted_intention)
         ):
-            raise InvalidConfigError("communication age_channel draws the received paths beside the intention map; it "
-                                     "needs a path encoding (intention='ramp', ...) without predicted_intention")
+            raise InvalidConfigError(
+                "communication age_channel draws the received paths beside the intention map; it "
+                "needs a path encoding (intention='ramp', ...) without predicted_intention"
+            )
         CAMERAS[self.camera]
         outside = sorted({n for n, _ in self.team} - set(task.robot_types))
         if outside:

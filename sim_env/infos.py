@@ -14,11 +14,11 @@ Every step, ``infos[agent]`` holds exactly ``info_keys`` (``intention_target`` o
 | `agent_<stat>` | int, float | this agent's episode statistics (`AGENT_STATS`; `agent_reward` is a float) |
 | `team_<stat>` | int | the team's episode statistics (`TEAM_STATS`); `team_simulated_ticks` is the paper's time axis |
 | `intention_target` | float32 (96, 96) | the supervision target of a predicting network |
-| `received_intention` | float32 (N, 64, 2) | row s: the path of the newest message this agent has received from agent s (agent order), world frame, zero-padded |
-| `received_intention_length` | int64 (N,) | waypoints in each row (0: none received, or the sender said it has no intention) |
-| `received_intention_age` | int64 (N,) | ticks since each row's message was sent; -1 where nothing has arrived from that agent this episode |
+| `received_intention` | float32 (N, 64, 2) | row s: the newest path received from agent s, zero-padded |
+| `received_intention_length` | int64 (N,) | waypoints of each row (0: nothing, or the sender has no intention) |
+| `received_intention_age` | int64 (N,) | ticks since each row's message was sent; -1: none from that agent yet |
 | `messages_received` | int | messages that have arrived at this agent this episode |
-| `messages_lost` | int | messages to this agent this episode that never arrive (dropped, out of range or behind a wall) |
+| `messages_lost` | int | messages to this agent that never arrive (dropped, out of range, behind a wall) |
 
 >>> from sim_env import infos
 >>> infos.team_stats(info)["objects_gathered"]        # the grouped views

@@ -74,7 +74,7 @@ def line_of_sight(grid: MapGrid, occupancy: np.ndarray, a: Sequence[float], b: S
     The line is sampled at least twice per cell, so it cannot step over a wall one cell thick.
     """
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    samples = int(math.ceil(2 * np.hypot(*(b - a)) * grid.pixels_per_metre)) + 2
+    samples = math.ceil(2 * float(np.hypot(*(b - a))) * grid.pixels_per_metre) + 2
     points = a + np.linspace(0.0, 1.0, samples)[:, None] * (b - a)
     i, j = grid.world_to_pixel(points)
     return not bool(occupancy[i, j].any())

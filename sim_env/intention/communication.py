@@ -71,8 +71,10 @@ class CommunicationConfig:
         if self.trace is not None:
             object.__setattr__(self, "trace", str(self.trace))
         if (self.drop_model == "trace") != (self.trace is not None):
-            raise InvalidConfigError("communication drop_model='trace' needs trace=<file of 0/1 flags>, and trace "
-                                     f"is read only by it (got drop_model={self.drop_model!r}, trace={self.trace!r})")
+            raise InvalidConfigError(
+                "communication drop_model='trace' needs trace=<file of 0/1 flags>, and trace "
+                f"is read only by it (got drop_model={self.drop_model!r}, trace={self.trace!r})"
+            )
         if self.trace is not None:
             read_trace(self.trace)  # a missing or malformed file is refused here, before any env is built
         if self.drop_model != "bernoulli" and self.drop:
