@@ -95,7 +95,7 @@ class Channel:
         self.grid, self.occupancy = grid, occupancy
         self._in_flight = [[deque() for _ in range(n)] for _ in range(n)]  # [receiver][sender]: (arrival, message)
         self._newest: list[list[Message | None]] = [[None] * n for _ in range(n)]  # [receiver][sender]
-        self.delivered = np.zeros(n, np.int64)  # messages that arrived at each receiver
+        self.delivered = np.zeros(n, np.int64)  # messages that arrived at each receiver (counted as it reads them)
         self.lost = np.zeros(n, np.int64)  # messages to each receiver that never arrive
 
     def send(self, sender: int, tick: int, broadcast: Broadcast | None, positions: np.ndarray) -> None:
