@@ -89,8 +89,13 @@ def run_episodes(config: TrainConfig, policy: TeamPolicy | None, episodes: int, 
                 objects.append(team["objects_gathered"])
                 collisions.append(team["robot_collisions"])
                 done = any(terminations.values()) or any(truncations.values())
-            records.append({"seed": EVAL_SEED_OFFSET + seed + i, "ticks": ticks, "objects": objects,
-                            "robot_collisions": collisions})  # fmt: skip
+            record = {"seed": EVAL_SEED_OFFSET + seed + i, "ticks": ticks, "objects": objects,
+                      "robot_collisions": collisions}  # fmt: skip
+            last = list(infos.values())
+            if last and "messages_received" in last[0]:  # an env with a communication config: what its radio did
+                record["messages_received"] = sum(int(info["messages_received"]) for info in last)
+                record["messages_lost"] = sum(int(info["messages_lost"]) for info in last)
+            records.append(record)
     finally:
         env.close()
     return records

@@ -1,0 +1,66 @@
+"""``python -m benchmarks.communication``: a tiny run, trained here under a noisy radio, evaluated over a grid."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import sim_env
+from benchmarks import communication
+from marl_agents.config import ConfigError, parse_overrides, train_config
+from marl_agents.trainer import Trainer
+from sim_env.intention import CommunicationConfig
+
+EXPERIMENT = "rescue_4-small_empty-ours"
+TRAINED_RADIO = "env.communication={drop: 0.5, latency: 12}"
+
+
+def test_training_under_a_noisy_channel_is_one_override_away():
+    config = train_config(EXPERIMENT, network="fast", **parse_overrides([TRAINED_RADIO]))
+    radio = sim_env.env_config(config.experiment, **config.env).communication
+    assert radio == CommunicationConfig(drop=0.5, latency=12)
+    with pytest.raises(ConfigError, match="unknown communication key 'drp'"):
+        train_config(EXPERIMENT, **parse_overrides(["env.communication={drp: 0.3}"]))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("study") / "run"
+    overrides = parse_overrides([TRAINED_RADIO, "env.max_cycles=8", "env.partial_observations=false"])
+    config = train_config(EXPERIMENT, network="fast", total_decisions=12, warmup_decisions=4, batch_size=4,
+                          buffer_size=16, checkpoint_every=8, **overrides)  # fmt: skip
+    trainer = Trainer(config, run_dir, progress=False, tensorboard=False)
+    try:
+        trainer.train()
+    finally:
+        trainer.close()
+    return run_dir
+
+
+def test_the_study_evaluates_a_run_over_the_grid_and_writes_json_table_and_figure(run, tmp_path):
+    out = tmp_path / "study"
+    argv = [str(run), "--drops", "0", "1", "--ranges", "inf", "0.5", "--radio", "rebroadcast_period=100",
+            "--episodes", "1", "--output", str(out), "--no-progress"]  # fmt: skip
+    assert communication.main(argv) == 0
+    result = json.loads((out / "communication.json").read_text())
+    points = {(p["drop"], p["range"]): p for p in result["points"]}
+    assert sorted(points, key=str) == sorted([(0.0, None), (0.0, 0.5), (1.0, None), (1.0, 0.5)], key=str)
+    for (drop, range_m), p in points.items():
+        # The run's training radio is kept (latency), the grid's drop and range and --radio set on top.
+        assert p["radio"]["latency"] == 12 and p["radio"]["rebroadcast_period"] == 100
+        assert p["radio"]["drop"] == drop and p["radio"]["range"] == range_m
+        assert p["method"] == f"{EXPERIMENT} (trained: drop=0.5, latency=12)"
+        assert p["objects_at_cutoff"] >= 0 and p["cutoff_ticks"] == result["cutoffs"][EXPERIMENT]
+    assert points[(1.0, None)]["messages_received"] == 0 and points[(1.0, None)]["messages_lost"] > 0
+    assert points[(0.0, None)]["messages_lost"] == 0 and points[(0.0, None)]["messages_received"] > 0
+    table = (out / "communication.md").read_text()
+    assert table.count(f"| {EXPERIMENT} (trained") == 4 and "| 0 | unlimited |" in table and "0.0 %" in table
+    assert (out / "communication.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_study_refuses_bad_radio_fields(run, tmp_path, capsys):
+    assert communication.main([str(run), "--radio", "latncy=3", "--output", str(tmp_path)]) == 2
+    assert "unknown communication key 'latncy'" in capsys.readouterr().err
+    assert communication.main([str(run), "--radio", "drop=0.2", "--output", str(tmp_path)]) == 2
+    assert "use --drops" in capsys.readouterr().err
