@@ -16,6 +16,7 @@ nav:
       - Layouts: layouts.md
       - Observation channels: observations.md
       - Step semantics: step_semantics.md
+      - Intentions over a real radio: communication.md
   - Learning:
       - The learner: learner.md
       - Recipes: recipes.md

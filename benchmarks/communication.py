@@ -1,12 +1,12 @@
 """Intentions over a real radio: trained policies evaluated under a grid of drop rates and ranges.
 
     python -m benchmarks.communication RUN [RUN ...] [--drops 0 0.25 0.5 0.75 1] [--ranges inf 2 1 0.5]
-        [--radio latency=24 ...] [--episodes 20] [--cutoff TICKS] [--output benchmarks/results/communication]
+        [--radio '{latency: 24}'] [--episodes 20] [--cutoff TICKS] [--output benchmarks/results/communication]
 
 Every run folder (``marl-train``'s) is evaluated with the paper's protocol (``marl_agents.evaluate``: seeded test
 episodes, epsilon 0.01) once per point of the grid drops x ranges. The radio of a point (docs/communication.md) is
 the run's own (a run trained under a noisy channel keeps its latency, rebroadcasts, ...) with the point's ``drop``
-and ``range``, and any ``--radio key=value`` on top; ``inf`` is no range limit.
+and ``range``, and the ``--radio`` fields on top; ``inf`` is no range limit.
 
 Runs of the same experiment trained under the same radio are one method (their seeds pooled, mean +- population
 std over runs). The cutoff of an experiment follows the paper's rule with the grid's points as the methods: the
@@ -224,21 +224,21 @@ def _range(text: str) -> float:
     return value
 
 
-def parse_radio(items: Sequence[str]) -> dict[str, Any]:
-    """``["latency=24", "line_of_sight=true"]`` to communication fields (values as YAML), checked by name."""
-    out = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--radio {item!r} is not of the form key=value")
-        if key in ("drop", "range"):
-            raise ConfigError(f"--radio {key}=... is the grid's; use --{key}s")
-        try:
-            out[key] = yaml.safe_load(raw)
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"--radio {item!r}: the value is not valid YAML") from exc
-    make_communication(out)  # an unknown field or bad value is named here, before anything is evaluated
-    return out
+def parse_radio(text: str | None) -> dict[str, Any]:
+    """``"{latency: 24, line_of_sight: true}"`` (a YAML mapping) to communication fields, checked by name."""
+    if not text:
+        return {}
+    try:
+        fields = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--radio {text!r} is not valid YAML") from exc
+    if not isinstance(fields, dict):
+        raise ConfigError(f"--radio {text!r} is not a mapping of communication fields, e.g. '{{latency: 24}}'")
+    for key in ("drop", "range"):
+        if key in fields:
+            raise ConfigError(f"--radio {key}: ... is the grid's; use --{key}s")
+    make_communication(fields)  # an unknown field or bad value is named here, before anything is evaluated
+    return fields
 
 
 def main(argv: Sequence[str] | None = None) -> int:

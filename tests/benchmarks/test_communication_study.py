@@ -40,7 +40,7 @@ def run(tmp_path_factory):
 
 def test_the_study_evaluates_a_run_over_the_grid_and_writes_json_table_and_figure(run, tmp_path):
     out = tmp_path / "study"
-    argv = [str(run), "--drops", "0", "1", "--ranges", "inf", "0.5", "--radio", "rebroadcast_period=100",
+    argv = [str(run), "--drops", "0", "1", "--ranges", "inf", "0.5", "--radio", "{rebroadcast_period: 100}",
             "--episodes", "1", "--output", str(out), "--no-progress"]  # fmt: skip
     assert communication.main(argv) == 0
     result = json.loads((out / "communication.json").read_text())
@@ -60,7 +60,7 @@ def test_the_study_evaluates_a_run_over_the_grid_and_writes_json_table_and_figur
 
 
 def test_the_study_refuses_bad_radio_fields(run, tmp_path, capsys):
-    assert communication.main([str(run), "--radio", "latncy=3", "--output", str(tmp_path)]) == 2
+    assert communication.main([str(run), "--radio", "{latncy: 3}", "--output", str(tmp_path)]) == 2
     assert "unknown communication key 'latncy'" in capsys.readouterr().err
-    assert communication.main([str(run), "--radio", "drop=0.2", "--output", str(tmp_path)]) == 2
+    assert communication.main([str(run), "--radio", "{drop: 0.2}", "--output", str(tmp_path)]) == 2
     assert "use --drops" in capsys.readouterr().err

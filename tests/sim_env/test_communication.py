@@ -272,7 +272,7 @@ def test_a_radio_that_drops_everything_leaves_the_intention_inputs_empty():
     assert sum(info["messages_lost"] for info in rollout[-1][1].values()) > 0
 
 
-def test_rebroadcasts_resend_the_intention_and_renew_its_age(paper):
+def test_rebroadcasts_resend_the_intention_and_renew_its_age():
     radio, _ = _rollout(communication={"rebroadcast_period": 50, "age_channel": True}, intention_channels=None)
     plain, _ = _rollout(communication={"age_channel": True}, intention_channels=None)
     ages = [age for _, infos in radio for info in infos.values() for age in info["received_intention_age"]]
