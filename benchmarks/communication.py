@@ -248,13 +248,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="message drop probabilities (default: %(default)s)")  # fmt: skip
     parser.add_argument("--ranges", nargs="+", type=_range, default=list(DEFAULT_RANGES),
                         help="radio ranges in metres, inf for unlimited (default: %(default)s)")  # fmt: skip
-    parser.add_argument(
-        "--radio",
-        nargs="*",
-        default=[],
-        metavar="KEY=VALUE",
-        help="other communication fields for every point (docs/communication.md), e.g. latency=24",
-    )
+    parser.add_argument("--radio", metavar="YAML", help="other communication fields for every point, a YAML mapping "
+                        "(docs/communication.md), e.g. '{latency: 24, line_of_sight: true}'")  # fmt: skip
     parser.add_argument("--episodes", type=bounded_int(1), help="test episodes per point (default: the run's, 20)")
     parser.add_argument("--cutoff", type=bounded_int(0), help="the cutoff in ticks (default: the paper's rule)")
     parser.add_argument("--seed", type=bounded_int(0), default=0, help="first test seed offset (default 0)")
