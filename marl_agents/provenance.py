@@ -9,6 +9,7 @@ from __future__ import annotations
 import platform
 import socket
 import subprocess
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,13 @@ _ROOT = Path(__file__).resolve().parents[1]
 
 def git_commit() -> dict[str, Any]:
     """The commit of the checkout this code runs from (whatever the working directory), and whether tracked files
-    differ from it; ``commit`` is None outside a git checkout (an installed wheel)."""
+    differ from it; ``commit`` is None outside a git checkout (an installed wheel). Read once per process, when first
+    asked: a commit made in the checkout while a run goes on changes no code the run has loaded."""
+    return dict(_git_commit_at_start())
+
+
+@cache
+def _git_commit_at_start() -> dict[str, Any]:
 
     def git(*args: str) -> str:
         try:
