@@ -76,9 +76,7 @@ def write_sheet(layout: MarkerLayout, out: Path, dpi: int = 300) -> list[Path]:
         with PdfPages(out) as pdf:
             for image in pages:
                 fig = Figure(figsize=(A4[0] / 0.0254, A4[1] / 0.0254), dpi=dpi)
-                ax = fig.add_axes((0, 0, 1, 1))
-                ax.imshow(image, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
-                ax.set_axis_off()
+                fig.figimage(image, cmap="gray", vmin=0, vmax=255, origin="upper")  # pixel for pixel: true size
                 pdf.savefig(fig, dpi=dpi)
         return [out]
     raise RealSetupError(f"marker sheet {out} must end in .png or .pdf")

@@ -136,7 +136,7 @@ def test_corner_markers_place_the_camera_in_the_room(layout, camera):
 
 
 def test_the_marker_sheet_prints_every_marker_at_true_size(layout, tmp_path):
-    dpi = 200
+    dpi = 150
     pngs = write_sheet(layout, tmp_path / "markers.png", dpi=dpi)  # A4 pages at true size: several
     assert pngs[0].name == "markers.png" and all(p.is_file() for p in pngs)
     found = {}
