@@ -22,6 +22,7 @@ nav:
       - Reproducing the paper: reproduction.md
       - On a Ray cluster: cluster.md
   - Ecosystem: ecosystem.md
+  - Real robots: real_robots.md
   - Extending: extending.md
   - Benchmarks: benchmarks.md
   - Behaviour the package relies on: behaviour.md

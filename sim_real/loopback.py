@@ -220,3 +220,87 @@ class LoopbackDriver:
                 world.teleport(self._world.object_ids[k], (x - 0.0135 * math.cos(h), y - 0.0135 * math.sin(h),
                                                            HEIGHT + 2 * OBJECT_HALF), h)  # fmt: skip
                 world.push(self._world.object_ids[k], (-5.5, 0.0, 0.0), (0.0, -0.03, 0.0))
+
+
+class LoopbackClock:
+    """The loopback world's time: sleeping advances its physics."""
+
+    def __init__(self, world: LoopbackWorld):
+        self.world = world
+
+    def now(self) -> float:
+        return self.world.time
+
+    def sleep(self, seconds: float) -> None:
+        self.world.advance(seconds)
+
+
+class LoopbackFrames:
+    """Synthetic overhead images of the loopback world, one per camera, stamped with the world's time."""
+
+    def __init__(self, world: LoopbackWorld, cameras, markers, noise=None, seed: int = 0):
+        from sim_real.synthetic import ImagingNoise, MarkerScene, SyntheticCamera
+
+        self.world = world
+        self.markers = markers
+        self.scene = MarkerScene(markers)
+        self.cameras = [SyntheticCamera(c, noise or ImagingNoise(), seed=seed + i) for i, c in enumerate(cameras)]
+        self._object_markers = {int(m.name.split("_")[1]): m.marker_id for m in markers.markers.values()
+                                if m.name.startswith("object_")}  # fmt: skip
+        self.frozen_at: float | None = None  # set it to freeze the cameras from that time on (a test's failure)
+        self._last: dict[str, tuple[np.ndarray, float]] = {}
+
+    def grab(self) -> dict[str, tuple[np.ndarray, float]]:
+        if self.frozen_at is not None and self.world.time >= self.frozen_at and self._last:
+            return dict(self._last)
+        bodies = self.scene.corner_bodies()
+        for name in self.world.drivers:
+            x, y, h = self.world.robot_pose(name)
+            bodies[self.markers.robot_marker(name).marker_id] = (x, y, h, HEIGHT)
+        for k, (x, y, yaw, top) in self.world.object_poses().items():
+            if k in self._object_markers:
+                bodies[self._object_markers[k]] = (x, y, yaw, top)
+        planes = self.scene.planes(bodies)
+        self._last = {s.camera.name: (s.render(planes), self.world.time) for s in self.cameras}
+        return dict(self._last)
+
+
+def default_camera(room: tuple[float, float], name: str = "top"):
+    """One overhead camera (1280 x 800, 80 degree lens with a webcam's distortion) high enough to see the room and
+    its corner markers."""
+    from sim_real.camera import Camera, Extrinsics, Intrinsics
+
+    intrinsics = Intrinsics.from_fov(1280, 800, 80.0, (-0.12, 0.03, 0.0005, -0.0003, 0.0))
+    half_fov_y = math.atan(400 / intrinsics.camera_matrix[1, 1])
+    height = max(1.0, (room[1] / 2 + 0.12) / math.tan(half_fov_y))
+    return Camera(name, intrinsics, Extrinsics.looking_down((0.0, 0.0, height), 0.0))
+
+
+def loopback_team(config, seed: int = 0, settings: LoopbackSettings = LoopbackSettings(), mirror_settings=None,
+                  cameras=None, noise=None):  # fmt: skip
+    """A whole loopback setup for an env config: the room of ``seed`` with its robots and objects where that seed's
+    episode starts, default markers (robots 0.., objects 10.., corners 40..43), synthetic cameras and drivers.
+    Returns ``(RealTeam, LoopbackWorld)``; the mirror is then ``MirrorEnv(config, team)`` reset with ``seed``."""
+    from sim_env.pettingzoo_env import SpatialIntentionParallelEnv
+    from sim_real.markers import MarkerLayout
+    from sim_real.poses import PoseEstimator
+    from sim_real.setup import MirrorSettings, RealTeam
+
+    env = SpatialIntentionParallelEnv(config)
+    try:
+        env.reset(seed=seed)
+        sim = env.sim
+        layout = sim.layout
+        robots = {r.name: (r.type.spec.name, r.pose()) for r in sim.robots}
+        poses = sim.objects.poses()
+        objects = [(float(x), float(y), float(yaw)) for x, y, _, yaw in poses]
+    finally:
+        env.close()
+    world = LoopbackWorld(layout, robots, objects, settings, seed=seed)
+    room = (layout.room_length, layout.room_width)
+    markers = MarkerLayout.build({name: i for i, name in enumerate(robots)}, list(range(10, 10 + len(objects))),
+                                 [40, 41, 42, 43], room)  # fmt: skip
+    cameras = cameras or [default_camera(room)]
+    team = RealTeam(markers, PoseEstimator(cameras, markers), LoopbackFrames(world, cameras, markers, noise, seed),
+                    LoopbackClock(world), dict(world.drivers), mirror_settings or MirrorSettings(), world.close)  # fmt: skip
+    return team, world

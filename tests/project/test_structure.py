@@ -87,3 +87,11 @@ def test_the_learner_uses_the_env_through_its_public_modules(package):
                if target == "sim_env" or target.startswith("sim_env.")}  # fmt: skip
     private = sorted(t for t in reached if not any(t == m or t.startswith(m + ".") for m in PUBLIC_ENV_MODULES))
     assert private == []
+
+
+def test_the_env_core_never_imports_the_real_robot_edge():
+    """``sim_real`` (markers, drivers, the mirror) sits at the edge: no module of sim_env or marl_agents imports it."""
+    for package in ("sim_env", "marl_agents"):
+        reached = sorted({f"{module} -> {target}" for module, targets in imports_of(package).items()
+                          for target in targets if target == "sim_real" or target.startswith("sim_real.")})  # fmt: skip
+        assert reached == [], reached
