@@ -75,8 +75,8 @@ def extrinsics_from_corners(image: np.ndarray, intrinsics: Intrinsics, layout: M
             room.append(spec.corners_room(x, y, 0.0))
             pixels.append(detected[spec.marker_id])
     if len(room) < 2:
-        raise CalibrationError(f"the image shows {len(room)} of the 4 corner markers "
-                               f"({[s.marker_id for s in layout.of_role(Role.CORNER)]}); 2 or more are needed")  # fmt: skip
+        ids = [s.marker_id for s in layout.of_role(Role.CORNER)]
+        raise CalibrationError(f"the image shows {len(room)} of the 4 corner markers ({ids}); 2 or more are needed")
     obj, img = np.concatenate(room), np.concatenate(pixels).astype(np.float64)
     ok, rvec, tvec = cv2.solvePnP(obj, img, intrinsics.camera_matrix, intrinsics.dist_coeffs,
                                   flags=cv2.SOLVEPNP_ITERATIVE)  # fmt: skip

@@ -21,7 +21,6 @@ import numpy as np
 from sim_real.driver import Effector
 from sim_real.errors import RealSetupError
 
-
 GRASPING = (Effector.LIFT, Effector.THROW, Effector.RESCUE)  # the actions that take an object in front
 
 

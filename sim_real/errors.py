@@ -13,5 +13,5 @@ class CalibrationError(SimEnvError, RuntimeError):
     """A camera calibration that cannot be computed from the images given (too few board views, no corners)."""
 
 
-class SafetyStop(SimEnvError, RuntimeError):
+class SafetyStopError(SimEnvError, RuntimeError):
     """The safety layer stopped every robot (stale poses, a late command or the emergency stop)."""

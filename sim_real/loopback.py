@@ -17,8 +17,8 @@ import numpy as np
 import pybullet as p
 
 from sim_env.layouts.base import OBJECT_HALF, LayoutGeometry
-from sim_env.robots.spec import CARRY_HEIGHT, DROP_HEIGHT, HEIGHT
 from sim_env.robots.body import RobotBody
+from sim_env.robots.spec import CARRY_HEIGHT, DROP_HEIGHT, HEIGHT
 from sim_env.robots.types import ROBOT_TYPES
 from sim_env.world.physics import REMOVED_POSITION, World, yaw_of
 from sim_real.driver import DriverStatus, Effector, body_velocity, wheel_speeds
@@ -187,9 +187,9 @@ class LoopbackDriver:
                 continue
             fwd = (ox - x) * math.cos(h) + (oy - y) * math.sin(h)
             lat = -(ox - x) * math.sin(h) + (oy - y) * math.cos(h)
-            if abs(lat) <= GRASP_LATERAL and eel - GRASP_BEHIND <= fwd <= eel + GRASP_AHEAD:
-                if best is None or fwd < best[0]:
-                    best = (fwd, k)
+            inside = abs(lat) <= GRASP_LATERAL and eel - GRASP_BEHIND <= fwd <= eel + GRASP_AHEAD
+            if inside and (best is None or fwd < best[0]):
+                best = (fwd, k)
         return None if best is None else best[1]
 
     def _do(self, action: Effector) -> None:
@@ -301,6 +301,7 @@ def loopback_team(config, seed: int = 0, settings: LoopbackSettings = LoopbackSe
     markers = MarkerLayout.build({name: i for i, name in enumerate(robots)}, list(range(10, 10 + len(objects))),
                                  [40, 41, 42, 43], room)  # fmt: skip
     cameras = cameras or [default_camera(room)]
-    team = RealTeam(markers, PoseEstimator(cameras, markers), LoopbackFrames(world, cameras, markers, noise, seed),
-                    LoopbackClock(world), dict(world.drivers), mirror_settings or MirrorSettings(), world.close)  # fmt: skip
+    frames = LoopbackFrames(world, cameras, markers, noise, seed)
+    team = RealTeam(markers, PoseEstimator(cameras, markers), frames, LoopbackClock(world), dict(world.drivers),
+                    mirror_settings or MirrorSettings(), world.close)  # fmt: skip
     return team, world

@@ -47,7 +47,7 @@ class MarkerSpec:
         """The black square's corners (4, 2) in the body frame, in ArUco's order (top-left, top-right,
         bottom-right, bottom-left as printed, the marker's x axis pointing along the body's heading)."""
         h = self.side / 2
-        return np.array([[-h, h], [h, h], [h, -h], [-h, -h]]) + (self.offset, 0.0)
+        return np.array([[-h, h], [h, h], [h, -h], [-h, -h]]) + np.array([self.offset, 0.0])
 
     def corners_room(self, x: float, y: float, yaw: float) -> np.ndarray:
         """The black square's corners (4, 3) in the room for a body at (x, y, yaw)."""

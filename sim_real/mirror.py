@@ -17,8 +17,9 @@ hardware and stay 0. ``team_simulated_ticks`` counts real time in 1/240 s ticks,
 
 from __future__ import annotations
 
+import contextlib
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -42,7 +43,7 @@ _EFFECTORS = {"lifting": Effector.LIFT, "throwing": Effector.THROW, "rescue": Ef
 class MirrorEnv(SpatialIntentionParallelEnv):
     """``SpatialIntentionParallelEnv`` whose world is a real team seen through cameras (see the module's notes)."""
 
-    metadata = {**SpatialIntentionParallelEnv.metadata, "name": "sim_real_mirror_v0"}
+    metadata: ClassVar[dict] = {**SpatialIntentionParallelEnv.metadata, "name": "sim_real_mirror_v0"}
 
     def __init__(self, config: EnvConfig, team: RealTeam, render_mode: str | None = None):
         super().__init__(config, render_mode)
@@ -305,11 +306,8 @@ class MirrorEnv(SpatialIntentionParallelEnv):
 
     def close(self) -> None:
         for agent in self.possible_agents:
-            try:
+            with contextlib.suppress(Exception):  # closing must stop every robot it still can
                 self.team.drivers[agent].stop()
-            except Exception:  # noqa: BLE001 - closing must stop every robot it still can
-                pass
         if callable(self.team.close):
             self.team.close()
         super().close()
-

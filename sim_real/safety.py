@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from sim_real.driver import Effector, RobotDriver
-from sim_real.errors import RealSetupError, SafetyStop
+from sim_real.errors import RealSetupError, SafetyStopError
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,8 @@ class SafetyLayer:
         self.drivers[agent].stop()
 
     def check(self, now: float, pose_ages: Mapping[str, float]) -> None:
-        """One control step's watchdog: stops everything (and raises ``SafetyStop``) on stale poses or a late step."""
+        """One control step's watchdog: stops everything (raising ``SafetyStopError``) on stale poses or a late
+        step."""
         self._refuse_when_tripped()
         s = self.settings
         if self._last_step is not None and now - self._last_step > s.command_timeout:
@@ -74,9 +75,9 @@ class SafetyLayer:
         self._stop_all(reason)
 
     def trip(self, reason: str) -> None:
-        """Stop every robot and raise ``SafetyStop``."""
+        """Stop every robot and raise ``SafetyStopError``."""
         self._stop_all(reason)
-        raise SafetyStop(reason)
+        raise SafetyStopError(reason)
 
     def _stop_all(self, reason: str) -> None:
         for driver in self.drivers.values():
@@ -90,4 +91,4 @@ class SafetyLayer:
 
     def _refuse_when_tripped(self) -> None:
         if self.tripped is not None:
-            raise SafetyStop(f"the safety layer is tripped ({self.tripped}); reset() it after checking the robots")
+            raise SafetyStopError(f"the safety layer is tripped ({self.tripped}); reset() it after checking the robots")

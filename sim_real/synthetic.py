@@ -71,8 +71,12 @@ class SyntheticCamera:
         xs = np.arange(0, w + MAP_STEP, MAP_STEP, dtype=np.float64)
         ys = np.arange(0, h + MAP_STEP, MAP_STEP, dtype=np.float64)
         grid = np.stack(np.meshgrid(xs, ys), -1)
-        normalized = cv2.undistortPoints(grid.reshape(-1, 1, 2), intr.camera_matrix, intr.dist_coeffs,
-                                         criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-9))
+        normalized = cv2.undistortPoints(
+            grid.reshape(-1, 1, 2),
+            intr.camera_matrix,
+            intr.dist_coeffs,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-9),
+        )
         k = intr.camera_matrix
         coarse = (normalized.reshape(-1, 2) * (k[0, 0], k[1, 1]) + (k[0, 2], k[1, 2])).reshape(len(ys), len(xs), 2)
         # Bilinear upsampling that keeps the coarse samples at their pixels: remap samples the coarse map itself.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import sim_env
-from sim_real.errors import RealSetupError, SafetyStop
+from sim_real.errors import RealSetupError, SafetyStopError
 from sim_real.loopback import loopback_team
 from sim_real.mirror import MirrorEnv
 from sim_real.poses import robots_and_objects
@@ -70,7 +70,7 @@ def test_the_watchdog_stops_the_team_when_the_camera_freezes(config):
         _, infos = env.reset(seed=SEED)
         agent = next(a for a, info in infos.items() if info["ready"])
         team.frames.frozen_at = world.time + 0.3
-        with pytest.raises(SafetyStop, match="stale poses"):
+        with pytest.raises(SafetyStopError, match="stale poses"):
             env.step({agent: 48 * 96 + 48 - 40 * 96})  # 40 px ahead: a move that takes longer than the freeze
         world.advance(0.2)  # the stop arrives after the link's latency
         before = world.robot_pose(agent)
@@ -87,3 +87,24 @@ def test_a_team_without_a_driver_for_an_agent_is_refused(config):
     with pytest.raises(RealSetupError, match=r"no driver for agents \['rescue_0'\]"):
         MirrorEnv(config, team)
     world.close()
+
+
+def test_the_command_runs_a_trained_run_s_policy_on_the_loopback_team(tmp_path, capsys):
+    """``python -m sim_real --run RUN --loopback``: a (barely) trained run's policy through the whole pipeline."""
+    from marl_agents.config import train_config
+    from marl_agents.trainer import Trainer
+    from sim_real.__main__ import main
+
+    run = tmp_path / "run"
+    trainer = Trainer(train_config(EXPERIMENT, network="fast", total_decisions=6, warmup_decisions=3, batch_size=2,
+                                   buffer_size=8), run, progress=False)  # fmt: skip
+    try:
+        trainer.train()
+    finally:
+        trainer.close()
+    assert main(["--run", str(run), "--loopback", "--max-steps", "2", "--seed", str(SEED)]) == 0
+    assert "episode 0: " in capsys.readouterr().out
+    with pytest.raises(SystemExit) as refused:  # neither hardware nor loopback: refused in one line
+        main(["--run", str(run)])
+    assert refused.value.code == 2
+    assert "give exactly one of --config (hardware) and --loopback" in capsys.readouterr().err

@@ -10,9 +10,9 @@ import pytest
 import sim_env
 from sim_real.controller import ControllerSettings, ControlState, Move, Outcome, RealRobotController
 from sim_real.driver import Effector, RobotDriver, body_velocity, wheel_speeds
-from sim_real.errors import RealSetupError, SafetyStop
+from sim_real.errors import RealSetupError, SafetyStopError
 from sim_real.loopback import LoopbackSettings, LoopbackWorld
-from sim_real.safety import SafetySettings, SafetyLayer
+from sim_real.safety import SafetyLayer, SafetySettings
 
 DT = 0.1  # the control period
 
@@ -85,8 +85,10 @@ def test_a_rescue_aligns_on_the_object_and_takes_it():
     world = _world({"rescue_0": ("rescue", (-0.2, 0.0, 0.0))}, objects=[(0.1, 0.03, 0.3)])
     controller = RealRobotController()
     stop = (0.1 - 0.0735, 0.03)
-    controller.start(Move(np.array([[-0.2, 0.0], stop]), Effector.RESCUE),
-                     object_xy=lambda: world.object_poses().get(0, (None,))[:2] if 0 in world.object_poses() else None)
+    controller.start(
+        Move(np.array([[-0.2, 0.0], stop]), Effector.RESCUE),
+        object_xy=lambda: world.object_poses().get(0, (None,))[:2] if 0 in world.object_poses() else None,
+    )
     _run(world, "rescue_0", controller, SafetyLayer(world.drivers))
     assert 0 in world.removed
     world.close()
@@ -112,7 +114,7 @@ def test_the_watchdog_stops_every_robot_on_a_frozen_camera():
     world = _world({"lifting_0": ("lifting", (-0.2, 0.0, 0.0)), "lifting_1": ("lifting", (-0.2, 0.15, 0.0))})
     safety = SafetyLayer(world.drivers, SafetySettings(pose_timeout=0.35))
     last_seen = 0.0
-    with pytest.raises(SafetyStop, match=r"stale poses \(lifting_0 0.4"):
+    with pytest.raises(SafetyStopError, match=r"stale poses \(lifting_0 0.4"):
         for step in range(20):
             now = step * DT
             if now < 0.5:
@@ -127,7 +129,7 @@ def test_the_watchdog_stops_every_robot_on_a_frozen_camera():
     world.advance(0.5)
     for n in world.drivers:
         assert math.hypot(world.robot_pose(n)[0] - before[n][0], world.robot_pose(n)[1] - before[n][1]) < 0.002
-    with pytest.raises(SafetyStop, match="tripped"):
+    with pytest.raises(SafetyStopError, match="tripped"):
         safety.drive("lifting_0", 0.1, 0.0)
     safety.reset()
     safety.drive("lifting_0", 0.1, 0.0)
@@ -138,7 +140,7 @@ def test_a_late_control_step_and_the_emergency_stop_stop_everything():
     world = _world({"lifting_0": ("lifting", (0.0, 0.0, 0.0))})
     safety = SafetyLayer(world.drivers, SafetySettings(command_timeout=0.3))
     safety.check(0.0, {"lifting_0": 0.0})
-    with pytest.raises(SafetyStop, match="control step late"):
+    with pytest.raises(SafetyStopError, match="control step late"):
         safety.check(0.5, {"lifting_0": 0.0})
     safety.reset()
     safety.emergency_stop("button")
