@@ -96,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
                              args.seed)  # fmt: skip
     except SimEnvError as exc:
         return refuse(parser.prog, exc)
+    except Exception as exc:
+        # The learner's own errors (a missing or mismatched run) are bad input too; marl_agents is imported only
+        # when a run is given, so it is looked up here rather than imported at the top.
+        learner_errors = sys.modules.get("marl_agents.errors")
+        if learner_errors is not None and isinstance(exc, learner_errors.MarlAgentsError):
+            return refuse(parser.prog, exc)
+        raise
     for i, r in enumerate(results):
         print(f"episode {i}: {r['objects']} objects in {r['seconds']:.1f} s ({r['decisions']} decisions)")
     return 0

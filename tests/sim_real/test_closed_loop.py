@@ -89,6 +89,7 @@ def test_a_team_without_a_driver_for_an_agent_is_refused(config):
     world.close()
 
 
+@pytest.mark.slow  # about 40 s of CPU: torch, a 9-decision training run and two decisions through the pipeline
 def test_the_command_runs_a_trained_run_s_policy_on_the_loopback_team(tmp_path, capsys):
     """``python -m sim_real --run RUN --loopback``: a (barely) trained run's policy through the whole pipeline."""
     from marl_agents.config import train_config
@@ -108,3 +109,46 @@ def test_the_command_runs_a_trained_run_s_policy_on_the_loopback_team(tmp_path, 
         main(["--run", str(run)])
     assert refused.value.code == 2
     assert "give exactly one of --config (hardware) and --loopback" in capsys.readouterr().err
+
+
+CONFIG = """
+experiment: rescue_1-small_empty-base
+markers: {robots: {rescue_0: 0}, objects: [10, 11, 12], corners: [40, 41, 42, 43]}
+cameras:
+  - name: top
+    intrinsics: {width: 1280, height: 800, camera_matrix: [[900, 0, 640], [0, 900, 400], [0, 0, 1]],
+                 dist_coeffs: [-0.12, 0.03, 0.0, 0.0, 0.0]}
+robots:
+  rescue_0: {driver: "mypackage.robots:MyDriver", address: "192.168.1.20"}
+mirror: {control_period: 0.1, safety: {max_speed: 0.05}}
+"""
+
+
+def test_the_config_file_is_read_and_checked(tmp_path):
+    from sim_real.config import load_real_config
+
+    path = tmp_path / "real.yaml"
+    path.write_text(CONFIG)
+    config = load_real_config(path, (1.0, 0.5))
+    assert config.mirror.safety.max_speed == 0.05 and config.cameras["top"].extrinsics is None
+    assert config.markers.robot_marker("rescue_0").marker_id == 0
+    path.write_text(CONFIG.replace("control_period", "control_perod"))
+    with pytest.raises(RealSetupError, match=r"unknown keys \['control_perod'\] in mirror"):
+        load_real_config(path, (1.0, 0.5))
+    path.write_text(CONFIG.replace("max_speed: 0.05", "max_sped: 0.05"))
+    with pytest.raises(RealSetupError, match=r"unknown keys \['max_sped'\] in mirror.safety"):
+        load_real_config(path, (1.0, 0.5))
+
+
+def test_the_command_prints_the_config_s_marker_sheet_and_refuses_bad_calls(tmp_path, capsys):
+    from sim_real.__main__ import main
+
+    path = tmp_path / "real.yaml"
+    path.write_text(CONFIG)
+    assert main(["--config", str(path), "--sheet", str(tmp_path / "markers.png")]) == 0
+    assert "wrote" in capsys.readouterr().out and (tmp_path / "markers.png").is_file()
+    with pytest.raises(SystemExit) as refused:  # neither hardware nor loopback: refused in one line
+        main(["--run", str(tmp_path)])
+    assert refused.value.code == 2
+    assert "give exactly one of --config (hardware) and --loopback" in capsys.readouterr().err
+    assert main(["--run", str(tmp_path), "--config", str(tmp_path / "missing.yaml")]) == 2
