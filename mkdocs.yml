@@ -24,6 +24,7 @@ nav:
       - On a Ray cluster: cluster.md
       - Inspecting in the browser: inspector.md
   - Ecosystem: ecosystem.md
+  - Real robots: real_robots.md
   - Extending: extending.md
   - Benchmarks: benchmarks.md
   - Behaviour the package relies on: behaviour.md

@@ -99,3 +99,11 @@ def test_nothing_but_the_inspector_imports_the_inspector_or_its_web_stack():
                    and any(target == e or target.startswith(e + ".") for e in edge))  # fmt: skip
     assert found == []
     assert "marl_agents.inspector.app" in graph and "starlette" in " ".join(graph["marl_agents.inspector.app"])
+
+
+def test_the_env_core_never_imports_the_real_robot_edge():
+    """``sim_real`` (markers, drivers, the mirror) sits at the edge: no module of sim_env or marl_agents imports it."""
+    for package in ("sim_env", "marl_agents"):
+        reached = sorted({f"{module} -> {target}" for module, targets in imports_of(package).items()
+                          for target in targets if target == "sim_real" or target.startswith("sim_real.")})  # fmt: skip
+        assert reached == [], reached
