@@ -50,7 +50,7 @@ DEFAULT_OUTPUT = Path("benchmarks/results/bench_learner.json")
 REFERENCE_BUFFER_BYTES_C4 = 10_000 * 4 * 96 * 96 * 4  # float32 states, s and s' shared: about 1.5 GB
 TRAINING_SPEEDUP_GOAL = 3.0
 PAPER_UPDATE_SPEEDUP_GOAL = 2.0
-SMOOTH_UPDATE_COST_GOAL = 2.0  # the default CPU network's update against fast's, on the same machine
+SMOOTH_UPDATE_COST_GOAL = 2.0  # a whole-map CPU network's update against fast's, on the same machine
 MEMORY_FRACTION_GOAL = 0.25
 TRAINING_EXPERIMENT = "lifting_4-small_empty-ours"
 CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -254,7 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ratio = results["updates_per_s"]["fast/cpu/current"] / rate
         results.setdefault("update_cost_over_fast", {})[network] = ratio
         print(f"{network} cpu current: {rate:8.3f} updates/s ({1 / rate:.3f} s per batch-32 update, {ratio:.2f}x "
-              f"fast's; goal for the default CPU network <= {SMOOTH_UPDATE_COST_GOAL:.0f}x)", flush=True)  # fmt: skip
+              f"fast's; goal for a CPU network with the whole-map view <= {SMOOTH_UPDATE_COST_GOAL:.0f}x)", flush=True)  # fmt: skip
     if torch.cuda.is_available():
         gpu = torch.device("cuda")
         for network in ("fast", "paper"):

@@ -30,15 +30,6 @@ from sim_env.errors import did_you_mean
 PRESETS = {"foraging": "I", "rescue": "II", "comparisons": "III"}
 DEFAULT_RUNS = Path("runs/paper")
 DEFAULT_RESULTS = Path("benchmarks/results/paper")
-# The suite's network where there is no GPU (the paper's costs seconds per update on a CPU): whole-map view, a smooth
-# Q-map, about 1.6x fast's update (docs/learner.md (Networks)).
-CPU_NETWORK = "smooth"
-
-
-def _has_cuda() -> bool:
-    import torch
-
-    return torch.cuda.is_available()
 
 
 def preset_experiments(preset: str) -> list[str]:
@@ -87,9 +78,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return refuse(parser.prog, exc)
     try:
         overrides = parse_overrides(args.overrides)
-        if "network" not in overrides and not _has_cuda():
-            overrides["network"] = CPU_NETWORK
-            print(f"no GPU here: every run trains the CPU network {CPU_NETWORK!r} (network=paper to insist)")
         for experiment in experiments:
             train_config(experiment, **overrides)  # check every config before the first long run
         jobs = [(experiment, seed) for experiment in experiments for seed in range(args.seeds)]

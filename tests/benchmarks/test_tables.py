@@ -9,7 +9,6 @@ import math
 import warnings
 
 import pytest
-import torch
 
 from benchmarks import tables
 
@@ -267,7 +266,7 @@ def test_a_finished_episode_holds_its_final_count_in_the_mean_curve():
     assert mean_curve([episode, short])[-1] == (10 + 1) / 2
 
 
-def test_paper_suite_rebuilds_a_run_from_its_kept_state_and_removes_it_when_the_result_lands(tmp_path, capsys):
+def test_paper_suite_rebuilds_a_run_from_its_kept_state_and_removes_it_when_the_result_lands(tmp_path):
     from benchmarks import paper
     from marl_agents.config import train_config
     from marl_agents.trainer import Trainer
@@ -275,7 +274,7 @@ def test_paper_suite_rebuilds_a_run_from_its_kept_state_and_removes_it_when_the_
     experiment, keep = "rescue_1-small_empty-base", tmp_path / "kept"
     settings = dict(total_decisions=8, warmup_decisions=2, batch_size=2, buffer_size=8, checkpoint_every=4,
                     env={"max_cycles": 5})  # fmt: skip
-    network = "fast" if torch.cuda.is_available() else paper.CPU_NETWORK
+    network = "fast"
     # A run that kept its state at decision 4 on a machine that is gone with its run folder.
     trainer = Trainer(train_config(experiment, network=network, **settings), tmp_path / "gone", progress=False,
                       tensorboard=False, keep_to=keep / experiment / network / "seed_0")  # fmt: skip
@@ -286,12 +285,8 @@ def test_paper_suite_rebuilds_a_run_from_its_kept_state_and_removes_it_when_the_
     args = ["--experiments", experiment, "--seeds", "1", "--episodes", "1", "--runs-root", str(tmp_path / "runs"),
             "--results", str(tmp_path / "results"), "--keep-root", str(keep), "total_decisions=8",
             "warmup_decisions=2", "batch_size=2", "buffer_size=8", "checkpoint_every=4",
-            "env.max_cycles=5"]  # fmt: skip
-    if torch.cuda.is_available():
-        args.append("network=fast")
+            "env.max_cycles=5", "network=fast"]  # fmt: skip
     assert paper.main(args) == 0
-    if not torch.cuda.is_available():  # no network named: the suite's CPU network
-        assert f"CPU network {paper.CPU_NETWORK!r}" in capsys.readouterr().out
     result = json.loads((tmp_path / "results" / experiment / network / "seed_0.json").read_text())
     assert result["train"]["action"] == "rebuilt" and result["config"]["network"] == network
     assert not keep.exists() or not any(keep.iterdir()), "the kept folder outlived its result"
