@@ -254,7 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ratio = results["updates_per_s"]["fast/cpu/current"] / rate
         results.setdefault("update_cost_over_fast", {})[network] = ratio
         print(f"{network} cpu current: {rate:8.3f} updates/s ({1 / rate:.3f} s per batch-32 update, {ratio:.2f}x "
-              f"fast's; goal for a CPU network with the whole-map view <= {SMOOTH_UPDATE_COST_GOAL:.0f}x)", flush=True)  # fmt: skip
+              f"fast's; whole-map goal <= {SMOOTH_UPDATE_COST_GOAL:.0f}x)", flush=True)  # fmt: skip
     if torch.cuda.is_available():
         gpu = torch.device("cuda")
         for network in ("fast", "paper"):
