@@ -149,7 +149,7 @@ def training_speed(steps: int, **overrides: Any) -> dict[str, Any]:
     cfg = train_config(TRAINING_EXPERIMENT, warmup_decisions=40, total_decisions=steps, checkpoint_every=10**9,
                        **{"network": "fast", **overrides})  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, Path(tmp), progress=False, tensorboard=False)
+        trainer = Trainer(cfg, Path(tmp), progress=False, tracker=False)
         try:
             while trainer.step < cfg.warmup_decisions:
                 trainer._one_step()

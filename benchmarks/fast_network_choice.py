@@ -43,7 +43,7 @@ def _measure(network: str, width: int, decisions: int, seed: int) -> dict:
                           checkpoint_every=10**9,
                           target_update_every=max(10, decisions // 10), seed=seed)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(config, Path(tmp), progress=False, tensorboard=False)
+        trainer = Trainer(config, Path(tmp), progress=False, tracker=False)
         start = time.perf_counter()
         try:
             trainer.train()

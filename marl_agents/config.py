@@ -107,6 +107,10 @@ class TrainConfig:
     """PyTorch threads of the learner process; 0 chooses the cores left after env workers and acting."""
     checkpoint_every: int = 1000
     """Decisions between checkpoints (and policy snapshots)."""
+    logger: str = "tensorboard"
+    """Experiment tracker, through TorchRL's loggers: tensorboard (<run>/tensorboard), wandb (the wandb extra; W&B's
+    own settings such as WANDB_MODE=offline apply), mlflow (the mlflow extra; MLFLOW_TRACKING_URI, else
+    <run>/mlflow.db), csv (TorchRL's CSV files in <run>/csv) or none. <run>/episodes.csv is written with any."""
     eval_episodes: int = 20
     """Test episodes of marl-eval."""
     eval_epsilon: float = 0.01
@@ -121,6 +125,7 @@ class TrainConfig:
         if not isinstance(self.experiment, str):
             raise ConfigError(f"experiment must be a paper experiment name (a string), got {self.experiment!r}")
         object.__setattr__(self, "env", types.MappingProxyType(dict(self.env)))
+        from marl_agents.logs import TRACKERS
         from marl_agents.networks import NETWORKS
         from sim_env import SimEnvError, env_config, experiment_settings  # here, not at import: --help stays instant
 
@@ -136,6 +141,7 @@ class TrainConfig:
         _choice("discount", self.discount, DISCOUNTS)
         _choice("device", self.device, DEVICES)
         _choice("workers_backend", self.workers_backend, WORKER_BACKENDS)
+        _choice("logger", self.logger, TRACKERS)  # the package is checked when a run starts (marl-eval needs none)
         if self.workers_backend == "ray" and importlib.util.find_spec("ray") is None:
             raise ConfigError("workers_backend=ray needs Ray: pip install 'spatial-intention-maps[cluster]'")
         for name in ("total_decisions", "batch_size", "buffer_size", "train_every", "target_update_every",

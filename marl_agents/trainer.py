@@ -38,7 +38,7 @@ from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
 from marl_agents.config import ConfigError, TrainConfig, from_dict, load_config, save_config
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
-from marl_agents.logs import RunLogger
+from marl_agents.logs import RunLogger, check_tracker
 from marl_agents.memory import trim_heap
 from marl_agents.policy import TeamPolicy
 from marl_agents.replay import export_buffer, import_buffer
@@ -140,13 +140,15 @@ def _stop_on_sigint() -> Iterator[threading.Event]:
 class Trainer:
     """The training loop; ``Trainer(config, run_dir).train()`` or ``Trainer.resume(run_dir).train()``."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tensorboard: bool = True,
+    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tracker: bool = True,
                  _resume_step: int | None = None):  # fmt: skip
+        """``tracker=False`` logs to ``episodes.csv`` only, whatever the config's ``logger`` (tests, benchmarks)."""
         self.config = config
         self.run_dir = Path(run_dir)
         self.progress = progress
-        self._tensorboard = tensorboard
-        self.device = resolve_device(config.device)  # before the run folder: a refused device leaves nothing
+        self._tracker = config.logger if tracker else "none"
+        check_tracker(self._tracker)  # before the run folder, as the device: a refused tracker leaves nothing
+        self.device = resolve_device(config.device)
         fresh = not self.run_dir.exists()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -191,7 +193,7 @@ class Trainer:
         self.timings: dict[str, float] = defaultdict(float)
         save_config(config, self.run_dir / "config.yaml")
         # A fresh start in a folder that a killed attempt left (no checkpoint yet) logs from step 0 again.
-        self.logger = RunLogger(self.run_dir, tensorboard=self._tensorboard, resume_step=resume_step or 0)
+        self.logger = RunLogger(self.run_dir, self._tracker, resume_step=resume_step or 0, config=config.to_dict())
 
     # -- resume --------------------------------------------------------------------------------------------------
     @classmethod

@@ -61,7 +61,7 @@ def test_a_sweep_survives_its_second_node_dying(tmp_path, monkeypatch):
         cluster.wait_for_nodes()
         config = train_config("rescue_1-small_empty-base", **{**TINY, "total_decisions": 16, "num_workers": 2,
                                                                 "workers_backend": "ray"})  # fmt: skip
-        trainer = Trainer(config, tmp_path / "ray_workers", progress=False, tensorboard=False)
+        trainer = Trainer(config, tmp_path / "ray_workers", progress=False, tracker=False)
         try:
             nodes = set(trainer.pool.workers.nodes)
             trainer.train()

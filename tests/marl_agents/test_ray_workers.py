@@ -34,7 +34,7 @@ def local_ray():
 
 
 def _train(config, run_dir):
-    trainer = Trainer(config, run_dir, progress=False, tensorboard=False)
+    trainer = Trainer(config, run_dir, progress=False, tracker=False)
     actions = []
     send = trainer.pool.send
     trainer.pool.send = lambda k, a: (actions.append((trainer.step, k, dict(a))), send(k, a))[-1]
@@ -60,7 +60,7 @@ def test_ray_workers_give_the_same_run_as_process_workers(tmp_path, local_ray):
 
 def test_a_dead_ray_worker_names_itself_and_its_node_and_leaves_the_checkpoint(tmp_path, local_ray):
     config = _config(workers_backend="ray", total_decisions=40, checkpoint_every=8)
-    trainer = Trainer(config, tmp_path, progress=False, tensorboard=False)
+    trainer = Trainer(config, tmp_path, progress=False, tracker=False)
     save = trainer.save_checkpoint
 
     def save_then_kill_worker_1():
@@ -74,7 +74,7 @@ def test_a_dead_ray_worker_names_itself_and_its_node_and_leaves_the_checkpoint(t
     trainer.close()
     payload = load_checked(tmp_path / "checkpoint.pt", kind="train", experiment=EXPERIMENT)
     assert payload["step"] == 8  # the checkpoint written before the failure, whole
-    resumed = Trainer.resume(tmp_path, progress=False, tensorboard=False)  # new actors replay the episodes
+    resumed = Trainer.resume(tmp_path, progress=False, tracker=False)  # new actors replay the episodes
     try:
         resumed.train()
     finally:

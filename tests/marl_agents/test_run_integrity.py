@@ -33,7 +33,7 @@ def _tiny(**overrides):
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory) -> Path:
     run = tmp_path_factory.mktemp("integrity") / "run"
-    trainer = Trainer(_tiny(), run, progress=False, tensorboard=False)
+    trainer = Trainer(_tiny(), run, progress=False, tracker=False)
     trainer.train()
     trainer.close()
     return run
@@ -78,7 +78,7 @@ def test_flipped_bytes_in_a_checkpoint_are_refused(finished_run, tmp_path, name)
         load_checked(path, kind=kind)
     if kind == "train":
         with pytest.raises(CheckpointError, match="is damaged"):
-            Trainer.resume(run, progress=False, tensorboard=False)
+            Trainer.resume(run, progress=False, tracker=False)
 
 
 def test_files_of_the_previous_format_are_refused_with_the_reason(tmp_path):
@@ -98,7 +98,7 @@ def test_stale_temporary_files_are_removed_on_the_next_start(finished_run, tmp_p
     assert sorted(remove_stale_temporaries(run)) == sorted(stale)
     for path in stale:
         path.write_bytes(b"half a write")
-    Trainer.resume(run, progress=False, tensorboard=False).close()
+    Trainer.resume(run, progress=False, tracker=False).close()
     assert not any(path.exists() for path in stale) and keep.exists()
 
 
@@ -108,7 +108,7 @@ def test_a_refused_resume_leaves_the_folder_as_it_was(finished_run, tmp_path):
     save_atomic({"kind": "train", "experiment": EXPERIMENT}, run / "checkpoint.pt")
     before = sorted(p.relative_to(run) for p in run.rglob("*"))
     with pytest.raises(CheckpointError, match="incomplete train checkpoint"):
-        Trainer.resume(run, progress=False, tensorboard=False)
+        Trainer.resume(run, progress=False, tracker=False)
     assert sorted(p.relative_to(run) for p in run.rglob("*")) == before
 
 
@@ -197,7 +197,7 @@ def test_a_fresh_start_in_a_folder_left_before_its_first_checkpoint_logs_from_th
         if run is left:  # what a run killed after its first episode and before its first checkpoint leaves
             run.mkdir()
             (run / "episodes.csv").write_text("step,worker,episode,objects\n9,0,0,1\n")
-        trainer = Trainer(_tiny(checkpoint_every=100), run, progress=False, tensorboard=False)
+        trainer = Trainer(_tiny(checkpoint_every=100), run, progress=False, tracker=False)
         trainer.train()
         trainer.close()
     assert _episode_rows(left) == _episode_rows(clean) and _episode_rows(clean)

@@ -62,7 +62,7 @@ def _record(trainer: Trainer, log: list) -> None:
 def test_resume_gives_the_same_next_actions_and_losses(tmp_path, workers):
     config = _config(num_workers=workers)
     run, copy = tmp_path / "run", tmp_path / "resumed"
-    trainer = Trainer(config, run, progress=False, tensorboard=False)
+    trainer = Trainer(config, run, progress=False, tracker=False)
     save = trainer.save_checkpoint
 
     def save_and_keep_the_first(save=save):
@@ -78,7 +78,7 @@ def test_resume_gives_the_same_next_actions_and_losses(tmp_path, workers):
     trainer.close()
     assert any(kind == "loss" for kind, *_ in log), "the run made no update"
 
-    resumed = Trainer.resume(copy, progress=False, tensorboard=False)
+    resumed = Trainer.resume(copy, progress=False, tracker=False)
     assert resumed.step == 12
     log2: list = []
     _record(resumed, log2)
@@ -100,7 +100,7 @@ def _episode_rows(run: Path) -> list[dict]:
 
 def test_no_update_during_warmup(tmp_path):
     trainer = Trainer(_config(total_decisions=4, warmup_decisions=10, checkpoint_every=100), tmp_path,
-                      progress=False, tensorboard=False)  # fmt: skip
+                      progress=False, tracker=False)  # fmt: skip
     log: list = []
     _record(trainer, log)
     trainer.train()
@@ -139,7 +139,7 @@ def test_unsafe_corrupt_and_foreign_checkpoints_are_refused(tmp_path):
 
 def test_resume_refuses_a_changed_config(tmp_path):
     trainer = Trainer(_config(total_decisions=4, warmup_decisions=2, checkpoint_every=100), tmp_path,
-                      progress=False, tensorboard=False)  # fmt: skip
+                      progress=False, tracker=False)  # fmt: skip
     trainer.train()
     trainer.close()
     text = (tmp_path / "config.yaml").read_text().replace("batch_size: 4", "batch_size: 8")
@@ -215,7 +215,7 @@ def test_predicted_intention_trains_a_predictor_and_acts_on_it_late(tmp_path):
         final_epsilon=0.0,
         exploration_fraction=0.01,
     )  # fmt: skip  (greedy right after the warm-up)
-    trainer = Trainer(config, tmp_path, progress=False, tensorboard=False)
+    trainer = Trainer(config, tmp_path, progress=False, tracker=False)
     learner = trainer.policy.learners["lifting"]
     assert learner.intention_network is not None
     assert learner.in_channels == len(trainer.channel_names) + 1  # the ground-truth map is stored as the last channel
@@ -239,7 +239,7 @@ def test_predicted_intention_trains_a_predictor_and_acts_on_it_late(tmp_path):
 def test_heterogeneous_team_trains_two_learners(tmp_path):
     config = train_config("lifting_2_pushing_2-large_empty-ours", network="fast", total_decisions=8,
                           warmup_decisions=4, batch_size=2, buffer_size=16, checkpoint_every=100)  # fmt: skip
-    trainer = Trainer(config, tmp_path, progress=False, tensorboard=False)
+    trainer = Trainer(config, tmp_path, progress=False, tracker=False)
     log: list = []
     _record(trainer, log)
     trainer.train()
@@ -257,7 +257,7 @@ def test_training_is_reproducible_with_and_without_overlapped_updates(tmp_path, 
     logs = []
     for run in ("a", "b"):
         trainer = Trainer(_config(overlap_updates=overlap, checkpoint_every=100), tmp_path / run, progress=False,
-                          tensorboard=False)  # fmt: skip
+                          tracker=False)  # fmt: skip
         log: list = []
         _record(trainer, log)
         trainer.train()
@@ -307,6 +307,6 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_without_a_traceback(tmp_path):
     assert "Traceback" not in err and "checkpoint saved" in err and "--resume" in err
     payload = load_checked(run / "checkpoint.pt", kind="train", experiment=EXPERIMENT)
     assert 10 <= payload["step"] < 5004
-    resumed = Trainer.resume(run, progress=False, tensorboard=False)
+    resumed = Trainer.resume(run, progress=False, tracker=False)
     assert resumed.step == payload["step"]
     resumed.close()
