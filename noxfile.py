@@ -69,6 +69,26 @@ def lower_bounds(session: nox.Session) -> None:
     session.run("pytest", "-k", "not behaviour_is_as_recorded", *session.posargs)
 
 
+# BenchMARL 1.5.2 pins torchrl<0.12 and needs torchvision: its own venv, with the torch / torchvision pair that lies on
+# this machine's disk (a CUDA build that runs on CPUs; about 5.5 GB).
+BENCHMARL_TORCH = ("torch==2.14.1", "torchvision==0.29.1")
+
+
+@nox.session(python=PYTHON)
+def benchmarl(session: nox.Session) -> None:
+    """The BenchMARL task and the action-mask wrapper's tests, and a short BenchMARL IQL run that must learn, in a venv
+    of their own (torchrl 0.11, BenchMARL 1.5)."""
+    session.install(*BENCHMARL_TORCH)
+    session.install("-e", ".[benchmarl]", "pytest>=8")
+    session.run(
+        "pytest",
+        "tests/integrations/test_benchmarl.py",
+        "tests/integrations/test_action_mask.py",
+        *session.posargs,
+        env={"OMP_NUM_THREADS": "1"},
+    )
+
+
 @nox.session(python=PYTHON)
 def lint(session: nox.Session) -> None:
     """Ruff lint and format check (config in pyproject.toml)."""

@@ -61,8 +61,9 @@ def _wandb(run_dir: Path, name: str, config: Mapping[str, Any]) -> Any:
     # W&B's own settings (WANDB_MODE=offline, WANDB_ENTITY, WANDB_PROJECT, an API key) stay the user's to set.
     id_file = run_dir / WANDB_ID_FILE
     run_id = id_file.read_text().strip() if id_file.is_file() else None
-    logger = WandbLogger(exp_name=name, save_dir=str(run_dir), id=run_id, project=os.environ.get("WANDB_PROJECT", PROJECT),
-                         group=config["experiment"], config=dict(config))  # fmt: skip
+    project = os.environ.get("WANDB_PROJECT", PROJECT)
+    logger = WandbLogger(exp_name=name, save_dir=str(run_dir), id=run_id, project=project, group=config["experiment"],
+                         config=dict(config))  # fmt: skip
     if run_id is None:
         id_file.write_text(str(logger.experiment.id))
     return logger
@@ -74,8 +75,10 @@ def _mlflow(run_dir: Path, name: str, config: Mapping[str, Any]) -> Any:
 
     # MLFLOW_TRACKING_URI (a server, a database) wins; else a local store in the run folder. MLflow 3.10 dropped the
     # plain-folder store, so the local one is an SQLite file (mlflow ui --backend-store-uri sqlite:///<that file>).
-    uri = os.environ.get("MLFLOW_TRACKING_URI") or f"sqlite:///{(run_dir / 'mlflow.db').resolve()}"
-    logger = MLFlowLogger(exp_name=config["experiment"], tracking_uri=uri, tags={"run": name})
+    uri = os.environ.get("MLFLOW_TRACKING_URI")
+    local = {} if uri else {"artifact_location": (run_dir / "mlflow-artifacts").resolve().as_uri()}  # not ./mlruns
+    uri = uri or f"sqlite:///{(run_dir / 'mlflow.db').resolve()}"
+    logger = MLFlowLogger(exp_name=config["experiment"], tracking_uri=uri, tags={"run": name}, **local)
     # TorchRL's MLFlowLogger.log_hparams imports omegaconf, which MLflow does not install: MLflow's own call.
     mlflow.log_params({k: str(v) for k, v in config.items()})
     mlflow.set_tag("mlflow.runName", name)

@@ -53,8 +53,7 @@ class MacroActionMask(ParallelEnv):
         self._actions: dict[str, int] = {a: int(env.action_space(a).n) for a in self.possible_agents}
         self._action_spaces = {a: spaces.Discrete(n + 1) for a, n in self._actions.items()}
         self._observation_spaces = {
-            a: spaces.Dict({OBSERVATION: env.observation_space(a),
-                            ACTION_MASK: spaces.Box(0, 1, (n + 1,), np.int8)})  # fmt: skip
+            a: spaces.Dict({OBSERVATION: env.observation_space(a), ACTION_MASK: spaces.Box(0, 1, (n + 1,), np.int8)})
             for a, n in self._actions.items()
         }
         self._ready: dict[str, bool] = {}

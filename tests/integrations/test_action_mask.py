@@ -88,12 +88,17 @@ def test_torchrl_masked_greedy_policy_gives_busy_agents_continue_and_the_ready_a
     # a map action, which the env ignores (and this wrapper refuses).
     q = torch.linspace(1.0, 2.0, N_MAP + 1).flip(0)
     policy = TensorDictSequential(
-        TensorDictModule(lambda obs: q.expand(*obs.shape[:-3], N_MAP + 1).clone(),
-                         in_keys=[("rescue", "observation", OBSERVATION)],
-                         out_keys=[("rescue", "action_value")]),  # fmt: skip
-        QValueModule(action_space="categorical", action_value_key=("rescue", "action_value"),
-                     out_keys=[("rescue", "action"), ("rescue", "action_value"), ("rescue", "chosen_action_value")],
-                     action_mask_key=("rescue", "action_mask")),  # fmt: skip
+        TensorDictModule(
+            lambda obs: q.expand(*obs.shape[:-3], N_MAP + 1).clone(),
+            in_keys=[("rescue", "observation", OBSERVATION)],
+            out_keys=[("rescue", "action_value")],
+        ),
+        QValueModule(
+            action_space="categorical",
+            action_value_key=("rescue", "action_value"),
+            out_keys=[("rescue", "action"), ("rescue", "action_value"), ("rescue", "chosen_action_value")],
+            action_mask_key=("rescue", "action_mask"),
+        ),
     )
     rollout = env.rollout(12, policy)
     ready = rollout["rescue", "info", "ready"] > 0.5

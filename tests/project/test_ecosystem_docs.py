@@ -23,4 +23,6 @@ def test_the_page_has_snippets():
 
 @pytest.mark.parametrize("snippet", SNIPPETS, ids=[f"snippet{i}" for i in range(len(SNIPPETS))])
 def test_snippet_runs(snippet):
+    if "benchmarl" in snippet:  # its own venv, where tests/integrations/test_benchmarl.py runs it
+        pytest.skip("BenchMARL has its own venv: nox -s benchmarl runs this snippet")
     exec(compile(snippet, str(PAGE), "exec"), {"__name__": "__snippet__"})
