@@ -37,7 +37,7 @@ def test_every_paper_experiment_is_a_registered_task():
 
 
 def test_agents_are_grouped_by_robot_type_with_one_action_mask_per_group():
-    task = SimEnvTask.from_experiment("lifting_2_pushing_2-small_empty-base", max_cycles=20)
+    task = SimEnvTask.from_experiment("lifting_2_pushing_2-large_empty-base", max_cycles=20)
     env = task.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")()
     assert task.group_map(env) == {"lifting": ["lifting_0", "lifting_1"], "pushing": ["pushing_0", "pushing_1"]}
     mask_spec = task.action_mask_spec(env)
