@@ -66,17 +66,17 @@ def test_iql_collects_and_trains_busy_agents_only_with_continue(tmp_path):
     # them map actions (MacroActionMask refuses those, so collection would fail) and train on choices never made.
     task = SimEnvTask.from_experiment("rescue_4-small_empty-ours", max_cycles=30)
     experiment = _experiment(task, tmp_path, max_n_frames=60, off_policy_collected_frames_per_batch=30,
-                             off_policy_n_optimizer_steps=2, off_policy_train_batch_size=8,
+                             off_policy_n_optimizer_steps=2, off_policy_train_batch_size=8, off_policy_memory_size=60,
                              off_policy_init_random_frames=0)  # fmt: skip
     experiment.run()
-    data = experiment.replay_buffers["rescue"][:]
-    ready = data["rescue", "info", "ready"] > 0.5
+    data = experiment.replay_buffers["rescue"][:]  # BenchMARL keeps no infos there: the env's masks say who decided
+    mask = data["rescue", "action_mask"]
+    ready = ~mask[..., N_MAP]  # the deciding agent may not continue
     actions = data["rescue", "action"]
     assert len(data) == 60 and ready.sum(-1).tolist() == [1] * 60
+    assert mask[ready][:, :N_MAP].all() and not mask[~ready][:, :N_MAP].any()
     assert (actions[~ready] == N_MAP).all()  # every busy row carries CONTINUE
     assert (actions[ready] < N_MAP).all()  # every deciding row a map action
-    mask = data["rescue", "action_mask"]
-    assert (mask[~ready][:, :N_MAP] == 0).all() and mask[~ready][:, N_MAP].all()
 
 
 def _benchmarl_snippet() -> str:
