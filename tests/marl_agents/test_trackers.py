@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import importlib.util
-import json
 from pathlib import Path
 
 import pytest
@@ -18,13 +17,17 @@ from marl_agents.trainer import Trainer
 EXPERIMENT = "rescue_1-small_empty-base"
 
 
-def _train(run: Path, logger: str) -> list[dict[str, str]]:
-    """A tiny run (several episodes of 8 decisions) with ``logger``; returns its episodes.csv rows."""
+def _train(run: Path, logger: str, before_close=None) -> list[dict[str, str]]:
+    """A tiny run (several episodes of 8 decisions) with ``logger``; returns its episodes.csv rows.
+
+    ``before_close(trainer)`` looks at the live tracker after training, before the run closes it."""
     config = train_config(EXPERIMENT, network="fast", total_decisions=24, warmup_decisions=6, batch_size=4,
                           buffer_size=32, checkpoint_every=24, logger=logger, env={"max_cycles": 8})  # fmt: skip
     trainer = Trainer(config, run, progress=False)
     try:
         trainer.train()
+        if before_close is not None:
+            before_close(trainer)
     finally:
         trainer.close()
     with (run / "episodes.csv").open(newline="") as f:
@@ -65,26 +68,24 @@ def test_wandb_offline_run_records_the_episodes_and_a_resume_reuses_the_run(tmp_
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.setenv("WANDB_SILENT", "true")
     run = tmp_path / "run"
-    rows = _train(run, "wandb")
+    seen = {}
+
+    def read_the_run(trainer):  # W&B 0.32 has no Python reader of its offline files: its live run's summary
+        experiment = trainer.logger.tracker.experiment
+        seen.update(summary=dict(experiment.summary), config=dict(experiment.config), id=experiment.id)
+
+    rows = _train(run, "wandb", read_the_run)
+    assert seen["summary"]["episode/objects"] == float(rows[-1]["objects"])
+    assert seen["summary"]["episode/return"] == float(rows[-1]["return"])
+    assert seen["config"]["experiment"] == EXPERIMENT and seen["config"]["network"] == "fast"
     (offline,) = (run / "wandb").glob("offline-run-*")
-    summary = json.loads((offline / "files" / "wandb-summary.json").read_text())
-    assert summary["episode/objects"] == float(rows[-1]["objects"])
-    assert summary["episode/step"] == int(rows[-1]["step"])
-    config = json.loads(json.dumps(_wandb_config(offline)))
-    assert config["experiment"]["value"] == EXPERIMENT
-    run_id = (run / WANDB_ID_FILE).read_text()
-    assert offline.name.endswith(run_id)
+    assert offline.name.endswith(seen["id"]) and (offline / f"run-{seen['id']}.wandb").stat().st_size > 0
+    assert (run / WANDB_ID_FILE).read_text() == seen["id"]
     again = RunLogger(run, "wandb", resume_step=24, config={"experiment": EXPERIMENT})
     try:
-        assert again.tracker.experiment.id == run_id  # a resumed run logs into the same W&B run
+        assert again.tracker.experiment.id == seen["id"]  # a resumed run logs into the same W&B run
     finally:
         again.close()
-
-
-def _wandb_config(offline: Path) -> dict:
-    import yaml
-
-    return yaml.safe_load((offline / "files" / "config.yaml").read_text())
 
 
 def test_mlflow_local_store_records_every_episode_and_the_config(tmp_path, monkeypatch):
