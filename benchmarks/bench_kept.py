@@ -43,7 +43,7 @@ def measure(experiment: str, network: str, buffer: int, root: Path) -> dict:
                           total_decisions=updates * full.train_every, checkpoint_every=steps,
                           target_update_every=steps, torch_threads=1)  # fmt: skip
     run = root / experiment / "run"
-    trainer = Trainer(config, run, progress=False, tensorboard=False)
+    trainer = Trainer(config, run, progress=False, tracker=False)
     start = time.perf_counter()
     while trainer.step < steps:
         trainer._one_step()
@@ -60,7 +60,7 @@ def measure(experiment: str, network: str, buffer: int, root: Path) -> dict:
     trainer.close()
     start = time.perf_counter()
     rebuilt = Trainer.resume_from_kept(kept_path.parent, root / experiment / "rebuilt", progress=False,
-                                       tensorboard=False)  # fmt: skip
+                                       tracker=False)  # fmt: skip
     rebuild_seconds = time.perf_counter() - start
     report = rebuilt.rebuild_report
     rebuilt.close()

@@ -54,7 +54,7 @@ from marl_agents.kept_state import (
     restore_learners,
     write_kept_state,
 )
-from marl_agents.logs import RunLogger
+from marl_agents.logs import RunLogger, check_tracker
 from marl_agents.memory import trim_heap
 from marl_agents.policy import TeamPolicy
 from marl_agents.replay import export_buffer, import_buffer
@@ -156,15 +156,18 @@ def _stop_on_sigint() -> Iterator[threading.Event]:
 class Trainer:
     """The training loop; ``Trainer(config, run_dir).train()`` or ``Trainer.resume(run_dir).train()``."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tensorboard: bool = True,
+    def __init__(self, config: TrainConfig, run_dir: Path, *, progress: bool = True, tracker: bool = True,
                  keep_to: Path | None = None, _resume_step: int | None = None):  # fmt: skip
+        """``tracker=False`` logs to ``episodes.csv`` only, whatever the config's ``logger`` (tests, benchmarks);
+        ``keep_to`` is a folder that receives the run's kept state at every checkpoint as well."""
         self.config = config
         self.run_dir = Path(run_dir)
         # Where the kept state goes at every checkpoint besides the run folder (a folder meant to be committed).
         self.keep_to = None if keep_to is None else Path(keep_to)
         self.progress = progress
-        self._tensorboard = tensorboard
-        self.device = resolve_device(config.device)  # before the run folder: a refused device leaves nothing
+        self._tracker = config.logger if tracker else "none"
+        check_tracker(self._tracker)  # before the run folder, as the device: a refused tracker leaves nothing
+        self.device = resolve_device(config.device)
         fresh = not self.run_dir.exists()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -217,7 +220,7 @@ class Trainer:
         self.timings: dict[str, float] = defaultdict(float)
         save_config(config, self.run_dir / "config.yaml")
         # A fresh start in a folder that a killed attempt left (no checkpoint yet) logs from step 0 again.
-        self.logger = RunLogger(self.run_dir, tensorboard=self._tensorboard, resume_step=resume_step or 0)
+        self.logger = RunLogger(self.run_dir, self._tracker, resume_step=resume_step or 0, config=config.to_dict())
 
     # -- resume --------------------------------------------------------------------------------------------------
     @classmethod

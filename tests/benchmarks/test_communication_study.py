@@ -30,7 +30,7 @@ def run(tmp_path_factory):
     overrides = parse_overrides([TRAINED_RADIO, "env.max_cycles=8", "env.partial_observations=false"])
     config = train_config(EXPERIMENT, network="fast", total_decisions=12, warmup_decisions=4, batch_size=4,
                           buffer_size=16, checkpoint_every=8, **overrides)  # fmt: skip
-    trainer = Trainer(config, run_dir, progress=False, tensorboard=False)
+    trainer = Trainer(config, run_dir, progress=False, tracker=False)
     try:
         trainer.train()
     finally:

@@ -277,7 +277,7 @@ def test_paper_suite_rebuilds_a_run_from_its_kept_state_and_removes_it_when_the_
     network = "fast"
     # A run that kept its state at decision 4 on a machine that is gone with its run folder.
     trainer = Trainer(train_config(experiment, network=network, **settings), tmp_path / "gone", progress=False,
-                      tensorboard=False, keep_to=keep / experiment / network / "seed_0")  # fmt: skip
+                      tracker=False, keep_to=keep / experiment / network / "seed_0")  # fmt: skip
     while trainer.step < 4:
         trainer._one_step()
     trainer.save_checkpoint()

@@ -19,5 +19,5 @@ def tiny_run(tmp_path_factory) -> Path:
     run = tmp_path_factory.mktemp("tiny_run")
     config = train_config(INSPECTED_EXPERIMENT, network="fast", total_decisions=8, warmup_decisions=4, batch_size=4,
                           buffer_size=32, checkpoint_every=8, target_update_every=5)  # fmt: skip
-    Trainer(config, run, progress=False, tensorboard=False).train()
+    Trainer(config, run, progress=False, tracker=False).train()
     return run

@@ -56,10 +56,10 @@ def runs(tmp_path_factory):
     folder survives)."""
     root = tmp_path_factory.mktemp("kept")
     config = _config()
-    reference = Trainer(config, root / "reference", progress=False, tensorboard=False)
+    reference = Trainer(config, root / "reference", progress=False, tracker=False)
     reference.train()
     reference.close()
-    killed = Trainer(config, root / "killed", progress=False, tensorboard=False, keep_to=root / "kept")
+    killed = Trainer(config, root / "killed", progress=False, tracker=False, keep_to=root / "kept")
     while killed.step < 37:  # checkpoints at 10, 20 and 30; killed at 37, so 7 decisions are done again
         killed._one_step()
         if killed.step % config.checkpoint_every == 0:
@@ -73,7 +73,7 @@ def test_a_run_resumed_from_only_its_kept_state_ends_with_the_uninterrupted_poli
     kept = tmp_path / "kept"
     shutil.copytree(runs["kept"], kept)
     assert sorted(p.name for p in kept.iterdir()) == [CLAIM_NAME, KEPT_NAME]
-    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tensorboard=False)
+    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
     assert trainer.step == 30
     report = trainer.rebuild_report
     assert report.same_platform and report.differing == {"rescue": 0} and report.transitions == {"rescue": 20}
@@ -88,11 +88,11 @@ def test_a_run_resumed_from_only_its_kept_state_ends_with_the_uninterrupted_poli
 
 def test_the_rebuilt_buffer_is_the_original_slot_for_slot(runs, tmp_path):
     config = runs["config"]
-    original = Trainer(config, tmp_path / "original", progress=False, tensorboard=False)
+    original = Trainer(config, tmp_path / "original", progress=False, tracker=False)
     while original.step < 30:
         original._one_step()
     original.save_checkpoint()
-    rebuilt = Trainer.resume_from_kept(original.run_dir, tmp_path / "rebuilt", progress=False, tensorboard=False)
+    rebuilt = Trainer.resume_from_kept(original.run_dir, tmp_path / "rebuilt", progress=False, tracker=False)
     a, b = original.policy.learners["rescue"].buffer, rebuilt.policy.learners["rescue"].buffer
     assert len(a) == len(b) == 20
     for slot in range(20):
@@ -161,7 +161,7 @@ def test_bad_kept_state_is_refused_in_one_line_before_any_training(runs, tmp_pat
     kept = _copy_kept(runs, tmp_path)
     damage(kept)
     with pytest.raises(CheckpointError, match=message) as refused:
-        Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tensorboard=False)
+        Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
     assert "\n" not in str(refused.value)
     assert not (tmp_path / "fresh").exists()
 
@@ -169,26 +169,26 @@ def test_bad_kept_state_is_refused_in_one_line_before_any_training(runs, tmp_pat
 def test_kept_state_of_another_commit_or_config_is_refused(runs, tmp_path, monkeypatch):
     kept = _copy_kept(runs, tmp_path)
     with pytest.raises(CheckpointError, match=r"kept for another config \(differs in lr\)"):
-        Trainer.resume_from_kept(kept, tmp_path / "fresh", _config(lr=0.5), progress=False, tensorboard=False)
+        Trainer.resume_from_kept(kept, tmp_path / "fresh", _config(lr=0.5), progress=False, tracker=False)
     monkeypatch.setattr(kept_state, "git_commit", lambda: {"commit": "f" * 40, "dirty": False})
     with pytest.raises(CheckpointError, match="was written by commit .* this checkout is f{40}"):
-        Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tensorboard=False)
+        Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
     assert not (tmp_path / "fresh").exists()
 
 
 def test_a_run_claimed_elsewhere_is_taken_over_only_when_asked(runs, tmp_path):
     kept = _copy_kept(runs, tmp_path)
     _claim(kept, machine="gone/0123")
-    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", take_over=True, progress=False, tensorboard=False)
+    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", take_over=True, progress=False, tracker=False)
     trainer.close()
     _claim(kept, machine="gone/0123", released=True)  # a clean stop there releases it: no take-over needed
-    Trainer.resume_from_kept(kept, tmp_path / "again", progress=False, tensorboard=False).close()
+    Trainer.resume_from_kept(kept, tmp_path / "again", progress=False, tracker=False).close()
 
 
 def test_a_local_checkpoint_behind_the_kept_state_is_refused(runs, tmp_path):
     config = runs["config"]
     run, kept = tmp_path / "run", tmp_path / "kept"
-    trainer = Trainer(config, run, progress=False, tensorboard=False, keep_to=kept)
+    trainer = Trainer(config, run, progress=False, tracker=False, keep_to=kept)
     while trainer.step < 10:
         trainer._one_step()
     trainer.save_checkpoint()
