@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import shutil
 from pathlib import Path
@@ -18,6 +17,8 @@ from marl_agents.decision_log import DecisionLog
 from marl_agents.kept_state import CLAIM_NAME, KEPT_NAME, pack_tensors, unpack_tensors
 from marl_agents.train import main as marl_train
 from marl_agents.trainer import Trainer, train_or_resume
+from tests.marl_agents.test_run_integrity import _assert_same_tensors as _assert_same
+from tests.marl_agents.test_run_integrity import _episode_rows as _rows
 
 EXPERIMENT = "rescue_1-small_empty-base"
 
@@ -32,22 +33,6 @@ def _config(**overrides):
 
 def _policy(run: Path, step: int) -> dict:
     return load_checked(run / "policies" / f"policy_{step:08d}.pt", kind="policy")["policy"]
-
-
-def _rows(run: Path) -> list[dict]:
-    with (run / "episodes.csv").open(newline="") as f:
-        return [{k: v for k, v in row.items() if k != "decisions_per_s"} for row in csv.DictReader(f)]
-
-
-def _assert_same(a, b, where=""):
-    if isinstance(a, torch.Tensor):
-        assert torch.equal(a, b), where
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys(), where
-        for key in a:
-            _assert_same(a[key], b[key], f"{where}/{key}")
-    else:
-        assert a == b, where
 
 
 @pytest.fixture(scope="module")
