@@ -52,7 +52,7 @@ def measure(experiment: str, network: str, buffer: int, root: Path) -> dict:
     trainer.save_checkpoint()  # the full checkpoint and the kept state, as at every checkpoint
     checkpoint_seconds = time.perf_counter() - start
     start = time.perf_counter()
-    kept_path = write_kept_state(trainer, root / experiment / "kept")
+    (kept_path,) = write_kept_state(trainer, root / experiment / "kept")
     write_seconds = time.perf_counter() - start
     payload = build_kept_state(trainer)
     network_bytes = sum(_bytes(e["data"]) for e in payload["tensors"])

@@ -173,13 +173,16 @@ def build_kept_state(trainer: Any) -> dict:
     }
 
 
-def write_kept_state(trainer: Any, folder: Path) -> Path:
-    """Write ``folder/kept_state.pt`` atomically and claim the run there for this machine."""
-    folder = Path(folder)
-    path = folder / KEPT_NAME
-    save_atomic(build_kept_state(trainer), path)
-    write_claim(folder, trainer.run_info["run_id"], trainer.step)
-    return path
+def write_kept_state(trainer: Any, *folders: Path) -> list[Path]:
+    """Write ``<folder>/kept_state.pt`` atomically into each folder (the state is built and compressed once) and
+    claim the run there for this machine."""
+    payload = build_kept_state(trainer)
+    paths = []
+    for folder in map(Path, folders):
+        save_atomic(payload, folder / KEPT_NAME)
+        write_claim(folder, trainer.run_info["run_id"], trainer.step)
+        paths.append(folder / KEPT_NAME)
+    return paths
 
 
 # -- claims: one machine advances a run at a time -------------------------------------------------------------

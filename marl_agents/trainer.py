@@ -493,9 +493,7 @@ class Trainer:
         path = self.run_dir / "checkpoint.pt"
         save_atomic(payload, path)
         if self.decisions is not None:  # a run started before decision logs existed has no kept state
-            for folder in (self.run_dir, self.keep_to):
-                if folder is not None:
-                    write_kept_state(self, folder)
+            write_kept_state(self, *(f for f in (self.run_dir, self.keep_to) if f is not None))
         return path
 
     def rng_state(self) -> dict:
