@@ -60,12 +60,15 @@ class TrainConfig:
     """Transitions per update."""
     buffer_size: int = 10_000
     """Replay capacity per robot type (FIFO)."""
+    optimizer: str = "sgd"
+    """Q-network optimiser: sgd (the paper's, with momentum) or adam (momentum unused; give it its own lr, such as
+    2.5e-4)."""
     lr: float = 0.01
-    """SGD learning rate."""
+    """Learning rate of the optimiser."""
     momentum: float = 0.9
     """SGD momentum."""
     weight_decay: float = 1e-4
-    """SGD weight decay."""
+    """Weight decay (an L2 term in the gradient, with either optimiser)."""
     grad_clip: float = 100.0
     """Gradient norm clip of the Q-network."""
     exploration_fraction: float = 0.1
@@ -137,7 +140,10 @@ class TrainConfig:
             env_config(self.experiment, **self.env)  # every env.<name> override, checked before anything is built
         except (SimEnvError, TypeError) as exc:  # TypeError: a keyword that is not a string
             raise ConfigError(f"env override ({_env_overrides(self.env)}): {exc}") from exc
+        from marl_agents.optimizers import OPTIMIZERS
+
         _choice("network", self.network, NETWORKS)  # the registry, so a registered network is accepted
+        _choice("optimizer", self.optimizer, OPTIMIZERS)
         _choice("discount", self.discount, DISCOUNTS)
         _choice("device", self.device, DEVICES)
         _choice("workers_backend", self.workers_backend, WORKER_BACKENDS)

@@ -33,6 +33,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from marl_agents.config import TrainConfig
 from marl_agents.networks import FlatQValues, build_network, mark_target_statistics
+from marl_agents.optimizers import OPTIMIZERS
 from marl_agents.replay import DURATION_KEY, add_transitions, make_replay_buffer, sample_batch
 from marl_agents.transitions import MacroTransition
 
@@ -107,9 +108,7 @@ class TypeLearner:
         self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every)
         self.target_counter = 0  # env steps since the last copy
         mark_target_statistics(self.loss.target_value_network_params)
-        self.optimizer = torch.optim.SGD(
-            self.loss.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
-        )
+        self.optimizer = OPTIMIZERS[config.optimizer](self.loss.parameters(), config)
         self.buffer = make_replay_buffer(config.buffer_size, config.batch_size)
         self.precision = Precision.for_device(device, config.amp)
         self.scaler = torch.amp.GradScaler(device.type, enabled=self.precision.scaled)
@@ -118,12 +117,7 @@ class TypeLearner:
         self.intention_scaler = torch.amp.GradScaler(device.type, enabled=self.precision.scaled)
         if predicted_intention:
             self.intention_network = FlatQValues(self._network(in_channels - 1, 1), config.channels_last).to(device)
-            self.intention_optimizer = torch.optim.SGD(
-                self.intention_network.parameters(),
-                lr=config.lr,
-                momentum=config.momentum,
-                weight_decay=config.weight_decay,
-            )
+            self.intention_optimizer = OPTIMIZERS[config.optimizer](self.intention_network.parameters(), config)
         # What acting reads: copies, refreshed by sync_acting, so an update can run while the team acts.
         self.acting_q_network = copy.deepcopy(self.q_network).eval().requires_grad_(False)
         self.acting_intention_network = (

@@ -74,11 +74,12 @@ def _init_weights(module: nn.Module) -> None:
 class BasicBlock(nn.Module):
     """The ResNet basic block: two 3x3 convolutions with a (1x1 conv + BN) shortcut when the shape changes."""
 
-    def __init__(self, in_channels: int, out_channels: int, stride: int = 1):
+    def __init__(self, in_channels: int, out_channels: int, stride: int = 1, dilation: int = 1):
         super().__init__()
-        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride, 1, bias=False)
+        d = dilation
+        self.conv1 = nn.Conv2d(in_channels, out_channels, 3, stride, d, dilation=d, bias=False)
         self.bn1 = TargetAwareBatchNorm2d(out_channels)
-        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, 1, 1, bias=False)
+        self.conv2 = nn.Conv2d(out_channels, out_channels, 3, 1, d, dilation=d, bias=False)
         self.bn2 = TargetAwareBatchNorm2d(out_channels)
         self.shortcut: nn.Module = nn.Identity()
         if stride != 1 or in_channels != out_channels:
@@ -221,7 +222,7 @@ class FastFCN(nn.Module):
 
 
 class SmoothFCN(nn.Module):
-    """The CPU network that learns lifting teams: ``fast_fullview``'s encoder, a Q-map that is smooth at 96 x 96.
+    """A CPU network with a whole-map view and a Q-map that is smooth at 96 x 96: ``fast_fullview``'s encoder.
 
     Encoder as in ``FastFCN(full_view=True)``: the input rearranged into 48 x 48 x 4C, stride-2 basic blocks to
     24 x 24, 12 x 12 and 6 x 6, so that every Q-value sees the whole map. The decoder adds 1x1 laterals of each
@@ -264,6 +265,41 @@ class SmoothFCN(nn.Module):
         return _up(self.out(y0), x.shape[-2:]).contiguous()
 
 
+class Trunk24FCN(nn.Module):
+    """The paper network's shape at a CPU's cost: every stage at 24 x 24, a fraction of its width.
+
+    The paper network keeps all four ResNet stages (64 to 512 channels) at 24 x 24 and sees the whole map through
+    their depth; ``fast`` and ``smooth`` go down to 12 x 12 and 6 x 6 and bring the coarse context back through 1x1
+    laterals. Here the input is rearranged into 48 x 48 x 4C (``space_to_depth``) and mixed by a 1x1 convolution, a
+    stride-2 basic block goes to 24 x 24, and ``blocks`` basic blocks of ``width`` channels stay there, dilated
+    1, 1, 2, 2, 4, 4 so that six of them reach the whole map (a receptive-field radius of 29 cells of 4 px) at the
+    cost of six undilated ones. The head is the paper's in form: a 1x1 convolution, bilinear x2 to 48 x 48 where a
+    1x1 lateral of the stem adds the pixel-level detail, and a 1x1 convolution whose Q-map is bilinearly upsampled
+    to 96 x 96 (smooth: no block pattern).
+    """
+
+    lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
+    DILATIONS = (1, 1, 2, 2, 4, 4)
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 24):
+        super().__init__()
+        w, w0, s2d = width, 16, 4 * in_channels
+        self.stem = nn.Sequential(SpaceToDepthConv2d(s2d, w0, 1, bias=False), TargetAwareBatchNorm2d(w0), nn.ReLU(True))
+        self.down = BasicBlock(w0, w, 2)  # 24
+        self.trunk = nn.Sequential(*(BasicBlock(w, w, dilation=d) for d in self.DILATIONS))
+        self.head = _conv_bn_relu(w, w0, 1)
+        self.lateral0 = nn.Conv2d(w0, w0, 1, bias=False)
+        self.norm0 = TargetAwareBatchNorm2d(w0)
+        self.out = nn.Conv2d(w0, out_channels, 1)  # one Q-value per action channel and 48 x 48 cell
+        _init_weights(self)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f0 = self.stem(space_to_depth(x))
+        y = self.head(self.trunk(self.down(f0)))
+        y0 = F.relu(self.norm0(self.lateral0(f0) + _up(y, f0.shape[-2:])))
+        return _up(self.out(y0), x.shape[-2:]).contiguous()
+
+
 class FullResolutionFCN(nn.Module):
     """The first ``fast`` network (``fast_fullres``): a small ResNet U-Net whose last stage works at 96 x 96.
 
@@ -300,7 +336,8 @@ NETWORKS: Registry[Callable[[int, int], nn.Module]] = Registry("network", error=
 NETWORKS.register("paper", PaperFCN)  # the paper's ResNet-18 FCN, for GPUs
 NETWORKS.register("fast", FastFCN)  # the CPU network
 NETWORKS.register("fast_fullview", partial(FastFCN, full_view=True))  # the CPU network that sees the whole map
-NETWORKS.register("smooth", SmoothFCN)  # the CPU network that learns lifting teams: whole-map view, smooth Q-map
+NETWORKS.register("smooth", SmoothFCN)  # whole-map view through 6 x 6, smooth Q-map
+NETWORKS.register("trunk24", Trunk24FCN)  # the paper network's 24 x 24 trunk at width 24, dilated to the whole map
 NETWORKS.register("smooth_wide", partial(SmoothFCN, width=24))  # smooth at 1.5x the width
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline
 

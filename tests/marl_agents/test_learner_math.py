@@ -10,6 +10,7 @@ import torch
 
 import sim_env
 from marl_agents.config import train_config
+from marl_agents.errors import ConfigError
 from marl_agents.learner import TypeLearner, batch_from_arrays
 from marl_agents.networks import SpaceToDepthConv2d, build_network, depth_to_space, space_to_depth
 from marl_agents.policy import TeamPolicy
@@ -74,7 +75,7 @@ def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
 
 def test_gradients_reach_every_layer_of_both_networks():
     rng = np.random.default_rng(3)
-    for name in ("fast", "fast_fullview", "smooth", "paper"):
+    for name in ("fast", "fast_fullview", "smooth", "trunk24", "paper"):
         net = build_network(name, 3, 2)
         x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
         out = net(x)
@@ -100,11 +101,12 @@ def test_only_the_fast_network_sees_part_of_the_map():
     assert _receptive_field("fast_fullview") == (0, 95) == _receptive_field("paper")
 
 
-def test_the_smooth_network_sees_the_whole_map_and_its_own_footprint_from_the_corners():
-    assert _receptive_field("smooth") == (0, 95)
+@pytest.mark.parametrize("name", ["smooth", "trunk24"])
+def test_the_whole_view_networks_see_the_whole_map_and_their_own_footprint_from_the_corners(name):
+    assert _receptive_field(name) == (0, 95)
     # The carrying flag is painted on the robot's own footprint at the map centre: a Q-value at the map's corners
-    # must see it, or "carry it here" and "drive here empty" share one value there.
-    assert _footprint_gradient_from_corners("smooth") > 0.01
+    # must see it, or "carry it here" and "drive here empty" share one value there. Measured: smooth 0.63, trunk24 3.3.
+    assert _footprint_gradient_from_corners(name) > 0.01
     assert _footprint_gradient_from_corners("fast") == 0.0
 
 
@@ -137,8 +139,8 @@ def _block_pattern(name: str) -> float:
 
 
 def test_the_smooth_and_paper_q_maps_have_no_block_pattern_and_fast_ones_do():
-    # Measured: fast 0.13, fast_fullview 0.36, smooth 0.00018, paper 0.00015.
-    assert _block_pattern("smooth") < 0.005 and _block_pattern("paper") < 0.005
+    # Measured: fast 0.13, fast_fullview 0.36, smooth 0.00018, trunk24 0.00016, paper 0.00015.
+    assert _block_pattern("smooth") < 0.005 and _block_pattern("paper") < 0.005 and _block_pattern("trunk24") < 0.005
     assert _block_pattern("fast") > 0.05 and _block_pattern("fast_fullview") > 0.05
 
 
@@ -201,3 +203,20 @@ def test_two_plus_two_team_keeps_types_apart():
     lifting.update()
     assert all(torch.equal(v, pushing_before[k]) for k, v in pushing.q_network.network.state_dict().items())
     env.close()
+
+
+@pytest.mark.parametrize(("name", "expected"), [("sgd", torch.optim.SGD), ("adam", torch.optim.Adam)])
+def test_the_optimizer_setting_builds_that_optimizer_with_the_config_s_lr_and_steps_it(name, expected):
+    learner = _learner(optimizer=name, lr=2.5e-4)
+    assert type(learner.optimizer) is expected
+    assert learner.optimizer.param_groups[0]["lr"] == 2.5e-4
+    assert learner.optimizer.param_groups[0]["weight_decay"] == 1e-4
+    before = copy.deepcopy(learner.q_network.network.state_dict())
+    learner._dqn_step(_batch(np.random.default_rng(4)))
+    after = learner.q_network.network.state_dict()
+    assert any(not torch.equal(v, before[k]) for k, v in after.items() if v.is_floating_point())
+
+
+def test_an_unknown_optimizer_is_refused_naming_the_valid_ones():
+    with pytest.raises(ConfigError, match="unknown optimizer 'adamw' .*valid: sgd, adam"):
+        train_config("rescue_1-small_empty-base", optimizer="adamw")
