@@ -16,6 +16,9 @@ from sim_real.poses import robots_and_objects
 
 EXPERIMENT = "rescue_1-small_empty-base"
 SEED = 3
+# The trained-policy test: decisions per pipeline episode, its seed, and the fewest people its policy must rescue.
+# Measured on an AMD EPYC (znver1) with the README demo's run: trained 10 on seed 4 (5 on seed 3), random 1 (0).
+DECISIONS, PIPELINE_SEED, MIN_GATHERED = 30, 4, 3
 
 
 @pytest.fixture()
@@ -109,6 +112,57 @@ def test_the_command_runs_a_trained_run_s_policy_on_the_loopback_team(tmp_path, 
         main(["--run", str(run)])
     assert refused.value.code == 2
     assert "give exactly one of --config (hardware) and --loopback" in capsys.readouterr().err
+
+
+def _through_the_pipeline(config, act, seed: int, decisions: int) -> int:
+    """Objects gathered in ``decisions`` decisions on the loopback team, every action chosen by ``act(agent, obs,
+    info)`` from the mirror's observation: camera image -> markers -> poses -> mirror -> act -> controller ->
+    safety -> driver."""
+    team, _ = loopback_team(config, seed=seed)
+    env = MirrorEnv(config, team)
+    try:
+        observations, infos = env.reset(seed=seed)
+        for _ in range(decisions):
+            agent = next(a for a, info in infos.items() if info["ready"])
+            observations, _, terminations, truncations, infos = env.step({agent: act(agent, observations[agent],
+                                                                                      infos[agent])})  # fmt: skip
+            if any(terminations.values()) or any(truncations.values()):
+                break
+        assert env.safety.tripped is None, env.events
+        return int(next(iter(infos.values()))["team_objects_gathered"])
+    finally:
+        env.close()
+
+
+@pytest.mark.slow  # minutes: the README demo's 900-decision training, then two 30-decision pipeline episodes
+def test_a_trained_policy_gathers_objects_through_the_whole_pipeline(tmp_path, config):
+    """The README demo's policy (one rescue robot, SmallEmpty, 900 decisions of the paper schedule) acting only on
+    what the synthetic overhead camera shows, and its actions carried out by the loopback robot through the
+    controller and the safety layer, rescues several people, and more than the random policy through the same
+    pipeline on the same seed."""
+    from marl_agents.config import train_config
+    from marl_agents.evaluate import load_policy
+    from marl_agents.trainer import Trainer
+
+    run = tmp_path / "run"
+    trainer = Trainer(train_config(EXPERIMENT, network="fast", total_decisions=900, checkpoint_every=900,
+                                   target_update_every=90, seed=0), run, progress=False)  # fmt: skip
+    try:
+        trainer.train()
+    finally:
+        trainer.close()
+    train_cfg, policy, _ = load_policy(run)
+    rng = np.random.default_rng(0)
+
+    def trained(agent, observation, info):
+        return policy.act(agent, observation, info, train_cfg.eval_epsilon, rng, ground_truth_intention=False)
+
+    def random(agent, observation, info):
+        return int(rng.integers(2 * 96 * 96))
+
+    gathered = _through_the_pipeline(config, trained, PIPELINE_SEED, DECISIONS)
+    by_chance = _through_the_pipeline(config, random, PIPELINE_SEED, DECISIONS)
+    assert gathered >= MIN_GATHERED and gathered > by_chance, (gathered, by_chance)
 
 
 CONFIG = """
