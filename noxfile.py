@@ -80,7 +80,7 @@ def lower_bounds(session: nox.Session) -> None:
     session.install(TORCH)
     constraints = Path(session.create_tmp()) / "lowest.txt"
     constraints.write_text("\n".join(LOWEST) + "\n")
-    session.install("-c", str(constraints), *LOWEST, "pytest>=8")
+    session.install("-c", str(constraints), *LOWEST, "pytest>=8", "pytest-xdist>=3.5")
     session.install("-c", str(constraints), "-e", ".[agents,viz,docs,torchrl,supersuit]")
     session.run("pytest", "-k", "not behaviour_is_as_recorded", *session.posargs)
 
@@ -95,7 +95,7 @@ def benchmarl(session: nox.Session) -> None:
     """The BenchMARL task and the action-mask wrapper's tests, and a short BenchMARL IQL run that must learn, in a venv
     of their own (torchrl 0.11, BenchMARL 1.5)."""
     session.install(*BENCHMARL_TORCH)
-    session.install("-e", ".[benchmarl]", "pytest>=8")
+    session.install("-e", ".[benchmarl]", "pytest>=8", "pytest-xdist>=3.5")
     session.run(
         "pytest",
         "tests/integrations/test_benchmarl.py",
