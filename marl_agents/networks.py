@@ -271,7 +271,7 @@ class Trunk24FCN(nn.Module):
     The paper network keeps all four ResNet stages (64 to 512 channels) at 24 x 24 and sees the whole map through
     their depth; ``fast`` and ``smooth`` go down to 12 x 12 and 6 x 6 and bring the coarse context back through 1x1
     laterals. Here the input is rearranged into 48 x 48 x 4C (``space_to_depth``) and mixed by a 1x1 convolution, a
-    stride-2 basic block goes to 24 x 24, and ``blocks`` basic blocks of ``width`` channels stay there, dilated
+    stride-2 basic block goes to 24 x 24, and six basic blocks of ``width`` channels stay there, dilated
     1, 1, 2, 2, 4, 4 so that six of them reach the whole map (a receptive-field radius of 29 cells of 4 px) at the
     cost of six undilated ones. The head is the paper's in form: a 1x1 convolution, bilinear x2 to 48 x 48 where a
     1x1 lateral of the stem adds the pixel-level detail, and a 1x1 convolution whose Q-map is bilinearly upsampled
