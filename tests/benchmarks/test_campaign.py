@@ -53,6 +53,24 @@ def test_every_lane_run_keeps_its_state_in_the_repository():
     assert '--keep-root "$keep_root"' in run_function and 'keep_root="$repo/benchmarks/runs"' in SCRIPT.read_text()
 
 
+# Folders whose files are meant to be committed: the kept states the campaign (and --keep-root) writes, and the runs
+# a committed study came from. A .gitignore pattern such as "runs/" once hid both, and `git add` then skipped them.
+COMMITTED = ("benchmarks/runs/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
+             "benchmarks/runs/probes/smooth_adam/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
+             "benchmarks/results/paper/lifting_4-small_empty-ours/smooth/seed_0.json",
+             "benchmarks/results/communication/runs/rescue_4-small_empty-ours-perfect/policies/policy_00015375.pt")  # fmt: skip
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_kept_states_and_committed_runs_are_not_ignored_by_git():
+    root = SCRIPT.parents[1]
+    if subprocess.run(["git", "-C", str(root), "rev-parse"], capture_output=True, check=False).returncode:
+        pytest.skip("not a git checkout")
+    done = subprocess.run(["git", "-C", str(root), "check-ignore", "--no-index", "-v", *COMMITTED],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert done.returncode == 1, f"git ignores files meant to be committed:\n{done.stdout}"
+
+
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
 def test_campaign_without_a_command_prints_its_usage_and_fails():
     done = subprocess.run(["bash", str(SCRIPT)], capture_output=True, text=True, check=False)
