@@ -55,10 +55,12 @@ def test_every_lane_run_keeps_its_state_in_the_repository():
 
 # Folders whose files are meant to be committed: the kept states the campaign (and --keep-root) writes, and the runs
 # a committed study came from. A .gitignore pattern such as "runs/" once hid both, and `git add` then skipped them.
-COMMITTED = ("benchmarks/runs/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
-             "benchmarks/runs/probes/smooth_adam/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
-             "benchmarks/results/paper/lifting_4-small_empty-ours/smooth/seed_0.json",
-             "benchmarks/results/communication/runs/rescue_4-small_empty-ours-perfect/policies/policy_00015375.pt")  # fmt: skip
+COMMITTED = (
+    "benchmarks/runs/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
+    "benchmarks/runs/probes/smooth_adam/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
+    "benchmarks/results/paper/lifting_4-small_empty-ours/smooth/seed_0.json",
+    "benchmarks/results/communication/runs/rescue_4-small_empty-ours-perfect/policies/policy_00015375.pt",
+)
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
