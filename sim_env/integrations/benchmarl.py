@@ -169,26 +169,33 @@ task_config_registry.update({f"{ENV_NAME}/{task.name.lower()}": task for task in
 
 # -- the model ---------------------------------------------------------------------------------------------------
 class _QMapNet(nn.Module):
-    """Fully convolutional: a dilated conv stack at full resolution, a 1x1 conv to ``map_channels`` Q-maps, and
-    (for the CONTINUE action, or a critic's values) global pooling to ``extra`` outputs."""
+    """Fully convolutional: a first conv of stride ``stride``, a dilated conv stack at that resolution, a 1x1 conv to
+    ``map_channels`` Q-maps upsampled bilinearly to full resolution, and (for the CONTINUE action, or a critic's
+    values) global pooling to ``extra`` outputs."""
 
-    def __init__(self, in_channels: int, map_channels: int, extra: int, width: int, depth: int):
+    def __init__(self, in_channels: int, map_channels: int, extra: int, width: int, depth: int, stride: int = 1):
         super().__init__()
-        layers: list[nn.Module] = []
-        c = in_channels
-        for i in range(depth):
-            dilation = 2**i  # receptive field grows to about 2 ** (depth + 1) pixels
-            layers += [nn.Conv2d(c, width, 3, padding=dilation, dilation=dilation), nn.ReLU()]
-            c = width
+        layers: list[nn.Module] = [nn.Conv2d(in_channels, width, 3, stride=stride, padding=1), nn.ReLU()]
+        for i in range(1, depth):
+            dilation = 2 ** (i - 1)  # the receptive field doubles with each layer: about 2 ** depth * stride pixels
+            layers += [nn.Conv2d(width, width, 3, padding=dilation, dilation=dilation), nn.ReLU()]
         self.body = nn.Sequential(*layers)
+        self.stride = stride
         self.map_head = nn.Conv2d(width, map_channels, 1) if map_channels else None
         self.pooled_head = nn.Linear(width, extra)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         batch = x.shape[:-3]
-        h = self.body(x.reshape(-1, *x.shape[-3:]))
+        x = x.reshape(-1, *x.shape[-3:])
+        h = self.body(x)
         pooled = self.pooled_head(h.mean((-2, -1)))
-        out = pooled if self.map_head is None else torch.cat([self.map_head(h).flatten(1), pooled], dim=1)
+        if self.map_head is None:
+            out = pooled
+        else:
+            q_map = self.map_head(h)
+            if self.stride > 1:  # the Q-map at the observation's resolution, smooth between the coarse pixels
+                q_map = nn.functional.interpolate(q_map, size=x.shape[-2:], mode="bilinear", align_corners=False)
+            out = torch.cat([q_map.flatten(1), pooled], dim=1)
         return out.reshape(*batch, out.shape[-1])
 
 
@@ -201,7 +208,7 @@ class SpatialQMap(Model):
     """A BenchMARL model for sim_env's map observations: per agent, Q-values over the spatial action map and
     CONTINUE (output size ``C * 96 * 96 + 1``); any other output size (a critic's) comes from global pooling."""
 
-    def __init__(self, width: int, depth: int, **kwargs: Any):
+    def __init__(self, width: int, depth: int, stride: int, **kwargs: Any):
         super().__init__(**{k: kwargs.pop(k) for k in _MODEL_ARGUMENTS})
         (in_spec,) = [s for s in self.input_spec.values(True, True)]
         channels, height, width_px = in_spec.shape[-3:]
@@ -210,7 +217,7 @@ class SpatialQMap(Model):
         extra = 1 if map_channels else outputs
         n_nets = 1 if self.share_params else self.n_agents
         self.nets = nn.ModuleList(
-            [_QMapNet(channels, map_channels, extra, width, depth).to(self.device) for _ in range(n_nets)]
+            [_QMapNet(channels, map_channels, extra, width, depth, stride).to(self.device) for _ in range(n_nets)]
         )
 
     def _perform_checks(self) -> None:
@@ -238,7 +245,10 @@ class SpatialQMapConfig(ModelConfig):
     width: int = 32
     """Channels of each conv layer."""
     depth: int = 5
-    """Conv layers (dilations 1, 2, 4, ...)."""
+    """Conv layers: the first of stride ``stride``, then dilations 1, 2, 4, ..."""
+    stride: int = 2
+    """The first layer's stride: the stack runs at 1 / stride of the map's resolution (about stride ** 2 times
+    cheaper; dilated convolutions are slow on CPUs), and the Q-map is upsampled back bilinearly."""
 
     @staticmethod
     def associated_class() -> type[Model]:

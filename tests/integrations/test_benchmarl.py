@@ -86,7 +86,7 @@ def _benchmarl_snippet() -> str:
 
 
 def test_the_documented_iql_run_on_single_robot_rescue_rescues_more_than_the_random_policy(tmp_path, monkeypatch):
-    # docs/ecosystem.md's copy-paste experiment, as printed: 1200 frames of IQL, then the greedy policy against the
+    # docs/ecosystem.md's copy-paste experiment, as printed: 800 frames of IQL, then the greedy policy against the
     # random one (within the mask) on the same five seeded test episodes.
     monkeypatch.chdir(tmp_path)  # BenchMARL writes its run folder (csv logs) in the current directory
     start = time.perf_counter()
