@@ -63,7 +63,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="with --backend ray: re-runs of a run whose worker or node died (default 3)")  # fmt: skip
     parser.add_argument("overrides", nargs="*", help="TrainConfig overrides key=value for every run")
     args = parser.parse_args(argv)
-    experiments = list(args.experiments)
+    # "--experiments A B key=value" would hand the overrides to --experiments (nargs="+"); no name holds "=".
+    experiments = [name for name in args.experiments if "=" not in name]
+    args.overrides = [item for item in args.experiments if "=" in item] + list(args.overrides)
     for preset in args.preset or []:
         experiments += [e for e in preset_experiments(preset) if e not in experiments]
     if not experiments:

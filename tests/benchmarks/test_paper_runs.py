@@ -1,4 +1,4 @@
-"""What a paper-suite result records of where it ran: the CPU and the precision its updates used."""
+"""The paper suite's command line, and what a result records of where it ran: the CPU and its updates' precision."""
 
 from __future__ import annotations
 
@@ -24,3 +24,16 @@ def test_amp_off_means_float32_updates_whatever_the_cpu():
 
 def test_cpu_model_is_never_empty():
     assert paper_runs.cpu_model().strip()
+
+
+def test_overrides_after_the_experiment_names_are_read_as_overrides(tmp_path, capsys):
+    # --experiments takes one or more names; "key=value" after them is an override (no name holds "="), so the
+    # config is checked, and refused, before any run.
+    from benchmarks import paper
+
+    runs = tmp_path / "runs"
+    code = paper.main(["--experiments", "rescue_1-small_empty-base", "network=nonsense", "--runs-root", str(runs),
+                       "--results", str(tmp_path / "results")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code != 0 and "unknown experiment" not in err
+    assert "network" in err and "nonsense" in err and not runs.exists()
