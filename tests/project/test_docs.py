@@ -79,7 +79,7 @@ def test_documented_command_is_valid(page, command):
         assert flag in help_text, f"{page}: {command!r} uses {flag}, which {target} does not accept"
     overrides = [w for w in args if "=" in w and not w.startswith("-")]
     parse_overrides(overrides)  # every documented key=value is a real config key
-    names = [w for w in args if w.count("-") == 2 and "_" in w and not w.startswith("-")]
+    names = [w for w in args if w.count("-") == 2 and "_" in w and not w.startswith("-") and "/" not in w]  # no paths
     assert set(names) <= set(sim_env.experiments()), f"{page}: unknown experiment in {command!r}"
 
 
