@@ -58,13 +58,19 @@ def numerics_platform() -> str:
 
 
 def machine_id() -> str:
-    """This machine's identity: the host name and systemd's machine id (or the boot id), so that two machines with
-    one host name still differ."""
+    """This machine, as long as it runs: ``<host name>/<machine id>/<boot id>``.
+
+    A claim on a run names the machine advancing it, so two machines must never share a name. Host name and
+    systemd's machine id alone do not ensure that: virtual machines cloned from one image share both (seen here: a
+    replacement machine came up as ``vm/3d1219c7c4c5`` like the one it replaced, so a run the old machine had not
+    released would have looked like its own). The boot id is new at every boot, so a clone, or this machine after a
+    reboot (when no process of the old boot can still be advancing a run), is another machine."""
+    parts = [socket.gethostname()]
     for path in (Path("/etc/machine-id"), Path("/proc/sys/kernel/random/boot_id")):
         try:
             value = path.read_text().strip()
         except OSError:
             continue
         if value:
-            return f"{socket.gethostname()}/{value[:12]}"
-    return socket.gethostname()
+            parts.append(value.replace("-", "")[:12])
+    return "/".join(parts)

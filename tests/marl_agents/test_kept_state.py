@@ -170,6 +170,21 @@ def test_a_run_claimed_elsewhere_is_taken_over_only_when_asked(runs, tmp_path):
     Trainer.resume_from_kept(kept, tmp_path / "again", progress=False, tracker=False).close()
 
 
+def test_a_clone_of_this_machine_with_another_boot_is_another_machine(runs, tmp_path):
+    # Virtual machines cloned from one image share the host name and /etc/machine-id; only the boot id tells a
+    # replacement machine from the one whose unreleased claim it finds.
+    boot = Path("/proc/sys/kernel/random/boot_id")
+    if not boot.is_file():
+        pytest.skip("no /proc/sys/kernel/random/boot_id on this platform")
+    this = kept_state.machine_id()
+    assert this.endswith("/" + boot.read_text().strip().replace("-", "")[:12])
+    kept = _copy_kept(runs, tmp_path)
+    _claim(kept, machine=this.rsplit("/", 1)[0] + "/000000000000", released=False)  # same image, another boot
+    with pytest.raises(CheckpointError, match="is claimed by machine .* take it over if that machine is gone"):
+        Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
+    Trainer.resume_from_kept(kept, tmp_path / "fresh", take_over=True, progress=False, tracker=False).close()
+
+
 def test_a_local_checkpoint_behind_the_kept_state_is_refused(runs, tmp_path):
     config = runs["config"]
     run, kept = tmp_path / "run", tmp_path / "kept"
