@@ -1,0 +1,148 @@
+"""A training run's progress by decision window: objects per 1000 decisions and robot collisions per decision.
+
+The probes of docs/reproduction.md are read this way: a team that stops lifting shows falling objects and falling
+collisions; one that learns, rising objects. Each source is a run folder (its ``episodes.csv``) or a kept-state
+folder (its ``kept_state.pt``, which carries the episode log: a run whose folder is gone is still readable).
+
+    python -m benchmarks.training_windows RUN_OR_KEPT ... [--window 4000] [--plot windows.png] [--json windows.json]
+
+An episode counts in the window in which it ended (its ``step``: the run's decision count then), so a window holds
+whole episodes; a window with no finished episode is left out, and the last one is marked partial when the run has
+not reached its end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from sim_env.cli import bounded_int
+
+EPISODES_NAME = "episodes.csv"
+
+
+@dataclass(frozen=True)
+class Window:
+    """The episodes that ended in decisions ``[start, end)`` of one run."""
+
+    start: int
+    end: int
+    episodes: int
+    decisions: int
+    objects: int
+    robot_collisions: int
+    partial: bool
+
+    @property
+    def objects_per_1000(self) -> float:
+        return 1000.0 * self.objects / self.decisions
+
+    @property
+    def collisions_per_decision(self) -> float:
+        return self.robot_collisions / self.decisions
+
+
+def episode_rows(source: Path) -> list[dict[str, str]]:
+    """The episode log of a run folder or a kept-state folder (checked: a damaged kept state is refused)."""
+    source = Path(source)
+    if (source / EPISODES_NAME).is_file():
+        with open(source / EPISODES_NAME, newline="") as f:
+            return list(csv.DictReader(f))
+    from marl_agents import kept_state  # torch is needed only for kept states
+    from marl_agents.checkpoint import load_checked
+
+    if (source / kept_state.KEPT_NAME).is_file():
+        return kept_state.episode_rows(load_checked(source / kept_state.KEPT_NAME, kind="kept"))
+    raise ValueError(f"{source} holds neither {EPISODES_NAME} (a run folder) nor {kept_state.KEPT_NAME} (a kept state)")
+
+
+def windows(rows: Sequence[dict[str, str]], width: int) -> list[Window]:
+    """Group episodes by the window of ``width`` decisions in which each ended."""
+    if width < 1:
+        raise ValueError(f"window width must be a positive number of decisions, got {width}")
+    groups: dict[int, list[dict[str, str]]] = {}
+    for row in rows:
+        groups.setdefault(int(row["step"]) // width, []).append(row)
+    last = max(groups, default=None)
+    out = []
+    for index in sorted(groups):
+        group = groups[index]
+        out.append(Window(
+            start=index * width, end=(index + 1) * width, episodes=len(group),
+            decisions=sum(int(r["decisions"]) for r in group), objects=sum(int(r["objects"]) for r in group),
+            robot_collisions=sum(int(r["robot_collisions"]) for r in group),
+            partial=index == last and max(int(r["step"]) for r in group) < (index + 1) * width - 1,
+        ))  # fmt: skip
+    return out
+
+
+def _span(w: Window) -> str:
+    if w.start % 1000 == 0 and w.end % 1000 == 0:
+        return f"{w.start // 1000}-{w.end // 1000}k"
+    return f"{w.start}-{w.end}"
+
+
+def table(name: str, ws: Sequence[Window]) -> str:
+    lines = [f"{name}", "| decisions | episodes | objects / 1000 decisions | robot collisions / decision |",
+             "|---|---|---|---|"]  # fmt: skip
+    for w in ws:
+        span = _span(w) + (" (partial)" if w.partial else "")
+        lines.append(f"| {span} | {w.episodes} | {w.objects_per_1000:.2f} | {w.collisions_per_decision:.3f} |")
+    return "\n".join(lines)
+
+
+def plot(runs: dict[str, list[Window]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, ws in runs.items():
+        mids = [(w.start + w.end) / 2 for w in ws]
+        top.plot(mids, [w.objects_per_1000 for w in ws], marker="o", label=name)
+        bottom.plot(mids, [w.collisions_per_decision for w in ws], marker="o", label=name)
+    top.set_ylabel("objects / 1000 decisions")
+    bottom.set_ylabel("robot collisions / decision")
+    bottom.set_xlabel("training decisions")
+    top.legend(fontsize=7)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.training_windows", description=__doc__.splitlines()[0])
+    parser.add_argument("sources", nargs="+", type=Path, help="run folders or kept-state folders")
+    parser.add_argument("--window", type=bounded_int(1, 10**7), default=4000, help="decisions per window")
+    parser.add_argument("--plot", type=Path, help="write a PNG of both measures against the decisions")
+    parser.add_argument("--json", type=Path, help="write every window as JSON")
+    args = parser.parse_args(argv)
+    runs = {}
+    for source in args.sources:
+        try:
+            rows = episode_rows(source)
+        except Exception as exc:  # a missing or damaged source is one line, never a traceback
+            print(f"training_windows: {exc}", file=sys.stderr)
+            return 2
+        runs[str(source)] = windows(rows, args.window)
+        print(table(str(source), runs[str(source)]) + "\n")
+    if args.plot:
+        plot(runs, args.plot)
+    if args.json:
+        payload = {name: [asdict(w) | {"objects_per_1000": w.objects_per_1000,
+                                       "collisions_per_decision": w.collisions_per_decision} for w in ws]
+                   for name, ws in runs.items()}  # fmt: skip
+        args.json.write_text(json.dumps(payload, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
