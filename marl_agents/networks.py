@@ -255,13 +255,47 @@ class SmoothFCN(nn.Module):
         self.out = nn.Conv2d(w, out_channels, 1)  # one Q-value per action channel and 48 x 48 cell
         _init_weights(self)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """The 48 x 48 features the 1x1 head reads."""
         f0 = self.stem(space_to_depth(x))
         f1 = self.down1(f0)
         f2 = self.down2(f1)
         f2 = F.relu(self.norm2(self.lateral2(f2) + _up(self.project3(self.context(f2)), f2.shape[-2:])))
         y1 = F.relu(self.norm1(self.lateral1(f1) + _up(self.project2(f2), f1.shape[-2:])))
-        y0 = F.relu(self.norm0(self.lateral0(f0) + _up(self.project1(y1), f0.shape[-2:])))
+        return F.relu(self.norm0(self.lateral0(f0) + _up(self.project1(y1), f0.shape[-2:])))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _up(self.out(self.features(x)), x.shape[-2:]).contiguous()
+
+
+class SmoothEgoFCN(SmoothFCN):
+    """``smooth`` with its whole Q-map conditioned on the robot's own state, which the egocentric map puts at its
+    centre.
+
+    Whether a lifting robot carries an object (painted on its own footprint) decides what every target is worth:
+    carrying, a move earns 2 per metre the object comes nearer the receptacle; not carrying, nothing. ``smooth``
+    can see the footprint from every pixel, but only through its whole encoder and decoder, and carrying states
+    are about one in twenty of the replay (measured on a lifting_4 probe), so it never learnt the split (its Q-maps
+    on carrying states do not follow the receptacle distance: docs/reproduction.md). Here the central 16 x 16
+    pixels of every input channel (the robot's footprint and what it holds) go through one linear layer to a
+    per-channel scale and shift of the head's features (FiLM), the same for every pixel: the carrying flag can
+    switch the whole Q-map at once. The layer starts at zero, so an untrained ``smooth_ego`` is ``smooth``.
+    """
+
+    PATCH = 16
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 16):
+        super().__init__(in_channels, out_channels, width)
+        self.own_state = nn.Linear(in_channels * self.PATCH * self.PATCH, 2 * width)
+        nn.init.zeros_(self.own_state.weight)
+        nn.init.zeros_(self.own_state.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y0 = self.features(x)
+        centre, half = x.shape[-1] // 2, self.PATCH // 2
+        patch = x[:, :, centre - half : centre + half, centre - half : centre + half].reshape(x.shape[0], -1)
+        scale, shift = self.own_state(patch).chunk(2, dim=1)
+        y0 = y0 * (1 + scale[:, :, None, None]) + shift[:, :, None, None]
         return _up(self.out(y0), x.shape[-2:]).contiguous()
 
 
@@ -337,6 +371,7 @@ NETWORKS.register("paper", PaperFCN)  # the paper's ResNet-18 FCN, for GPUs
 NETWORKS.register("fast", FastFCN)  # the CPU network
 NETWORKS.register("fast_fullview", partial(FastFCN, full_view=True))  # the CPU network that sees the whole map
 NETWORKS.register("smooth", SmoothFCN)  # whole-map view through 6 x 6, smooth Q-map
+NETWORKS.register("smooth_ego", SmoothEgoFCN)  # smooth, its Q-map conditioned on the robot's own state (FiLM)
 NETWORKS.register("trunk24", Trunk24FCN)  # the paper network's 24 x 24 trunk at width 24, dilated to the whole map
 NETWORKS.register("smooth_wide", partial(SmoothFCN, width=24))  # smooth at 1.5x the width
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline

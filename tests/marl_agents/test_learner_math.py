@@ -75,7 +75,7 @@ def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
 
 def test_gradients_reach_every_layer_of_both_networks():
     rng = np.random.default_rng(3)
-    for name in ("fast", "fast_fullview", "smooth", "trunk24", "paper"):
+    for name in ("fast", "fast_fullview", "smooth", "smooth_ego", "trunk24", "paper"):
         net = build_network(name, 3, 2)
         x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
         out = net(x)
@@ -101,7 +101,7 @@ def test_only_the_fast_network_sees_part_of_the_map():
     assert _receptive_field("fast_fullview") == (0, 95) == _receptive_field("paper")
 
 
-@pytest.mark.parametrize("name", ["smooth", "trunk24"])
+@pytest.mark.parametrize("name", ["smooth", "smooth_ego", "trunk24"])
 def test_the_whole_view_networks_see_the_whole_map_and_their_own_footprint_from_the_corners(name):
     assert _receptive_field(name) == (0, 95)
     # The carrying flag is painted on the robot's own footprint at the map centre: a Q-value at the map's corners
@@ -141,6 +141,7 @@ def _block_pattern(name: str) -> float:
 def test_the_smooth_and_paper_q_maps_have_no_block_pattern_and_fast_ones_do():
     # Measured: fast 0.13, fast_fullview 0.36, smooth 0.00018, trunk24 0.00016, paper 0.00015.
     assert _block_pattern("smooth") < 0.005 and _block_pattern("paper") < 0.005 and _block_pattern("trunk24") < 0.005
+    assert _block_pattern("smooth_ego") < 0.005
     assert _block_pattern("fast") > 0.05 and _block_pattern("fast_fullview") > 0.05
 
 
@@ -220,3 +221,21 @@ def test_the_optimizer_setting_builds_that_optimizer_with_the_config_s_lr_and_st
 def test_an_unknown_optimizer_is_refused_naming_the_valid_ones():
     with pytest.raises(ConfigError, match="unknown optimizer 'adamw' .*valid: sgd, adam"):
         train_config("rescue_1-small_empty-base", optimizer="adamw")
+
+
+def test_smooth_ego_starts_as_smooth_and_its_own_state_switches_the_whole_q_map():
+    torch.manual_seed(0)
+    smooth = build_network("smooth", 5, 2).eval()
+    torch.manual_seed(0)
+    ego = build_network("smooth_ego", 5, 2).eval()
+    x = torch.rand(2, 5, 96, 96)
+    assert torch.equal(ego(x), smooth(x))  # the conditioning starts at zero: an untrained smooth_ego is smooth
+    torch.nn.init.normal_(ego.own_state.weight, std=0.01)
+    carrying = x.clone()
+    carrying[:, 1, 44:52, 44:52] = 1.0  # the own footprint's carrying value, at the centre only
+    with torch.no_grad():
+        change = (ego(carrying) - ego(x)).abs()[:, 0]
+    # every corner moves by more than 1 % of the map's spread: the whole map is conditioned at once. Measured: the
+    # corners move 0.09 to 0.68 (spread 2.2); smooth's, through its encoder alone, 0.0025 to 0.06 (spread 2.0).
+    spread = ego(x)[:, 0].std().item()
+    assert min(float(change[:, r, c].min()) for r, c in ((2, 2), (2, 93), (93, 2), (93, 93))) > 0.01 * spread
