@@ -9,11 +9,12 @@ states are common). For each state of a ready robot it asks two questions the re
   network that has learnt the carry values its move channel (0) higher the nearer a target is to the receptacle:
   the rank correlation of channel 0 with minus the receptacle distance over the floor pixels is near 1;
 - **not carrying**: the lift channel (1) pays only where an object lies, so a network that has learnt to lift
-  values channel 1 higher on objects than on the floor: the contrast (mean over object pixels minus mean over floor
-  pixels, in standard deviations of the floor pixels) is well above 0.
+  peaks channel 1 at the objects: the contrast (the maximum over each object and 3 pixels around it, minus the
+  floor's median, in standard deviations of the floor; a maximum of noise is above 0 too, so compare it with an
+  untrained network's, ``--untrained``) is well above the untrained network's.
 
-It also reports where the greedy action goes (its channel and its distance from the robot). An untrained network
-scores about 0 on both questions; a collapsed team's dithering (short greedy moves, many lifts) shows in the greedy
+It also reports where the greedy action goes (its channel and its distance from the robot). An untrained network's
+rank correlation is about 0; a collapsed team's dithering (short greedy moves, many lifts) shows in the greedy
 columns.
 
     python -m benchmarks.qmap_probe SOURCE ... [--decisions 600] [--seed 1234] [--pictures P.png] [--json F]
@@ -38,6 +39,7 @@ from sim_env.cli import bounded_int
 
 CENTRE = 48  # the robot's pixel in its egocentric 96 x 96 map
 FLOOR, OBJECT = 1 / 8, 4 / 8  # overhead channel values (sim_env.observation.observer)
+LIFT_REACH_PX = 3  # a lift's trigger zone starts about 2.2 cm (2 px at 96 px per metre) before an object's face
 CARRYING = 0.75  # the agents channel at the robot's own pixel: 1.0 carrying, 0.5 a lifting robot that is not
 
 
@@ -60,7 +62,7 @@ class SourceSummary:
     empty_states: int
     carry_rank_correlation: float  # channel 0 against minus the receptacle distance, carrying states
     empty_rank_correlation: float  # the same on states without a carried object (no partial reward there)
-    lift_object_contrast: float  # channel 1 on objects against the floor, in floor standard deviations
+    lift_object_contrast: float  # channel 1's peak at each object against the floor (lift_contrast)
     greedy_lift_fraction: float  # greedy actions on channel 1
     greedy_distance_px: float  # median distance of the greedy target from the robot, pixels (96 per metre)
 
@@ -141,6 +143,26 @@ def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float(spearmanr(a, b).statistic)
 
 
+def lift_contrast(q_lift: np.ndarray, floor: np.ndarray, objects: np.ndarray, reach_px: int = LIFT_REACH_PX) -> float:
+    """How far the lift channel peaks at each visible object above the floor: per object, the maximum of ``q_lift``
+    over the object and ``reach_px`` pixels around it, minus the floor's median, in the floor's standard deviations,
+    averaged over the objects. A lift triggers only for targets between about 2 cm before an object's near face and
+    its centre (the near face depends on the approach), hence the maximum over the neighbourhood, not the mean."""
+    import cv2
+
+    spread = float(q_lift[floor].std())
+    if not spread:
+        return float("nan")
+    count, labels = cv2.connectedComponents(objects.astype(np.uint8))
+    kernel = np.ones((2 * reach_px + 1, 2 * reach_px + 1), np.uint8)
+    base = float(np.median(q_lift[floor]))
+    peaks = []
+    for label in range(1, count):
+        zone = cv2.dilate((labels == label).astype(np.uint8), kernel).astype(bool) & (floor | objects)
+        peaks.append((float(q_lift[zone].max()) - base) / spread)
+    return float(np.mean(peaks))
+
+
 def state_answers(q: np.ndarray, state: np.ndarray, names: Sequence[str]) -> dict[str, float]:
     """The probe's measures for one state's Q-maps ``q`` (channels, 96, 96)."""
     overhead = state[list(names).index("overhead")]
@@ -148,8 +170,7 @@ def state_answers(q: np.ndarray, state: np.ndarray, names: Sequence[str]) -> dic
     floor, objects = overhead == FLOOR, overhead == OBJECT
     answers = {"rank_correlation": _rank_correlation(q[0][floor], -distance[floor])}
     if q.shape[0] > 1 and objects.any():
-        spread = float(q[1][floor].std())
-        answers["lift_contrast"] = float((q[1][objects].mean() - q[1][floor].mean()) / spread) if spread else np.nan
+        answers["lift_contrast"] = lift_contrast(q[1], floor, objects)
     channel, row, col = np.unravel_index(int(q.argmax()), q.shape)
     answers["greedy_lift"] = float(channel == 1)
     answers["greedy_distance_px"] = float(np.hypot(row - CENTRE, col - CENTRE))
