@@ -14,7 +14,7 @@ Checkpoints use ``export_buffer`` / ``import_buffer``: plain tensors and numbers
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -132,6 +132,13 @@ def import_buffer(buffer: TensorDictReplayBuffer, exported: dict) -> None:
     """Refill an empty buffer from ``export_buffer``'s output, slots and write cursor included."""
     if len(buffer):
         raise ValueError("import_buffer needs an empty buffer")
+    for chunk in exported_chunks(exported):
+        buffer.extend(chunk)
+    buffer.writer.load_state_dict(exported["writer"])
+
+
+def exported_chunks(exported: dict) -> Iterator[TensorDict]:
+    """``export_buffer``'s output back as tensordicts of consecutive slots (flattened keys), one chunk at a time."""
     decompressor = zstandard.ZstdDecompressor()
     for chunk in exported["chunks"]:
         rows = int(chunk["_rows"])
@@ -140,5 +147,4 @@ def import_buffer(buffer: TensorDictReplayBuffer, exported: dict) -> None:
             torch_dtype = getattr(torch, dtype)
             raw = decompressor.decompress(chunk[key].numpy().tobytes())
             values[key] = torch.frombuffer(bytearray(raw), dtype=torch_dtype).reshape(rows, *shape)
-        buffer.extend(TensorDict(values, batch_size=[rows]))
-    buffer.writer.load_state_dict(exported["writer"])
+        yield TensorDict(values, batch_size=[rows])
