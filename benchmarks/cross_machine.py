@@ -36,8 +36,6 @@ EVAL_EPISODES = 5
 DEFAULT_OUT = Path("benchmarks/results/cross_machine")
 
 
-
-
 def _final_policy(run_dir: Path) -> dict:
     from marl_agents.checkpoint import load_checked
     from marl_agents.trainer import latest_policy

@@ -207,7 +207,8 @@ def probe(source: str, loaded: tuple, states: Sequence[ProbeState]) -> tuple[Sou
     summary = SourceSummary(
         source=str(source), step=step, carrying_states=sum(s.carrying for s in states),
         empty_states=sum(not s.carrying for s in states),
-        carry_rank_correlation=median("rank_correlation", True), empty_rank_correlation=median("rank_correlation", False),
+        carry_rank_correlation=median("rank_correlation", True),
+        empty_rank_correlation=median("rank_correlation", False),
         lift_object_contrast=median("lift_contrast", False),
         greedy_lift_fraction=float(np.mean([a["greedy_lift"] for a in per_state])),
         greedy_distance_px=median("greedy_distance_px", None),
@@ -252,8 +253,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1234, help="the random policy's and the episodes' seed")
     parser.add_argument("--pictures", type=Path, help="write a PNG of some states' Q-maps")
     parser.add_argument("--json", type=Path, help="write the summaries as JSON")
-    parser.add_argument("--untrained", nargs="*", default=[], metavar="NETWORK",
-                        help="also probe a freshly initialised network of each name (the measures' zero)")
+    parser.add_argument(
+        "--untrained",
+        nargs="*",
+        default=[],
+        metavar="NETWORK",
+        help="also probe a freshly initialised network of each name (the measures' zero)",
+    )
     args = parser.parse_args(argv)
     import torch
 

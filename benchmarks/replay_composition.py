@@ -28,7 +28,6 @@ CARRYING = 0.75
 def composition(checkpoint: Path) -> dict[str, dict]:
     """Per robot type: transitions, and for carrying and empty states their count, lift share and reward stats."""
     from marl_agents.checkpoint import CheckpointError, load_checked
-
     from marl_agents.config import from_dict
     from marl_agents.trainer import make_env
 

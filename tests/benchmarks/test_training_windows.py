@@ -16,7 +16,7 @@ def _log(folder, rows):
     with open(folder / tw.EPISODES_NAME, "w", newline="") as f:
         writer = csv.DictWriter(f, FIELDS)
         writer.writeheader()
-        writer.writerows(dict(zip(FIELDS, r)) for r in rows)
+        writer.writerows(dict(zip(FIELDS, r, strict=True)) for r in rows)
     return folder
 
 

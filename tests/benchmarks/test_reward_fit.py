@@ -1,0 +1,37 @@
+"""benchmarks.reward_fit: the supervised probe's mechanics on a synthetic buffer, and its refusals."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from benchmarks import reward_fit as rf
+
+NAMES = ["overhead", "agents", "receptacle_distance", "agent_distance", "intention"]
+
+
+def _buffer(n=40, carrying=20):
+    g = torch.Generator().manual_seed(0)
+    states = torch.rand(n, 5, 96, 96, generator=g)
+    states[:, 0] = rf.FLOOR
+    states[:, 1, 48, 48] = 0.5
+    states[:carrying, 1, 48, 48] = 1.0
+    actions = torch.randint(0, 96 * 96, (n,), generator=g)  # all on the move channel
+    rewards = -2 * states[torch.arange(n), 2].flatten(1).gather(1, actions[:, None]).squeeze(1)
+    return states, actions, rewards, NAMES
+
+
+def test_fit_scores_the_held_out_carrying_moves_on_schedule():
+    scores = rf.fit(*_buffer(), "fast", steps=3, every=2)
+    assert [s["step"] for s in scores] == [2, 3]
+    assert all(s["held_out"] == 4 for s in scores)  # a fifth of the 20 carrying moves
+    assert all(-1 <= s["reward_correlation"] <= 1 and -1 <= s["carry_rank_correlation"] <= 1 for s in scores)
+
+
+def test_too_few_carrying_moves_and_unknown_networks_are_refused(tmp_path, capsys):
+    with pytest.raises(ValueError, match="holds 2 carrying moves"):
+        rf.fit(*_buffer(carrying=2), "fast", steps=1, every=1)
+    assert rf.main([str(tmp_path), "--networks", "smoth"]) == 2
+    assert rf.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown network 'smoth'" in err and "no checkpoint at" in err
