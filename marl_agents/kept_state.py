@@ -9,12 +9,16 @@ transitions and the envs' current episodes are rebuilt by re-simulating the logg
 each rebuilt transition is checked against the digest it was stored with.
 
 On the numerics platform the run was recorded on, the rebuild is exact and the resumed run ends with the same policy,
-bit for bit, as an uninterrupted one. On another platform the env may round differently; the rebuild then counts
-the transitions whose digests differ, records it in the run's lineage, and refuses only if the replay's episodes no
-longer match the log (an episode ending at another decision).
+bit for bit, as an uninterrupted one; any mismatch there is refused. On another platform the env may round
+differently (NumPy picks its SIMD kernels by CPU, AVX-512 ones where the CPU has them), so a replayed episode can
+end at another decision than logged: the rebuild then follows the log's actions and episode starts, realigning each
+such episode to the log, fills the buffers with the newest transitions it made, and records in the run's lineage
+how many transitions differ and how many episodes it realigned. The run then goes on exactly on the new platform:
+a later rebuild there replays the same way.
 
 Refused, with a one-line reason and before any training: a damaged file (the digest of ``marl_agents.checkpoint``),
-one written by another commit or for another config, one older than what its folder's claim says the run reached,
+one written by another commit (unless ``other_commit``: the lineage records each segment's commit) or for another
+config, one older than what its folder's claim says the run reached,
 and one claimed by another machine (``claim.json``: a run advances on one machine at a time; ``take_over`` when that
 machine is gone).
 """
@@ -26,8 +30,9 @@ import hashlib
 import io
 import json
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +42,7 @@ import zstandard
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
 from marl_agents.config import TrainConfig, from_dict
-from marl_agents.decision_log import DecisionLog
+from marl_agents.decision_log import DecisionLog, ReplayPlan
 from marl_agents.env_runner import EnvRunner
 from marl_agents.provenance import cpu_model, git_commit, machine_id, numerics_platform
 from marl_agents.replay import add_transitions
@@ -217,9 +222,10 @@ def release_claim(folder: Path) -> None:
 
 
 # -- loading ----------------------------------------------------------------------------------------------------
-def load_kept_state(folder: Path, config: TrainConfig | None = None, *, take_over: bool = False) -> dict:
-    """The kept state in ``folder``, checked: intact, this commit's, ``config``'s, current, and not claimed by another
-    machine (unless ``take_over``). Raises ``CheckpointError`` with the reason."""
+def load_kept_state(folder: Path, config: TrainConfig | None = None, *, take_over: bool = False,
+                    other_commit: bool = False) -> dict:  # fmt: skip
+    """The kept state in ``folder``, checked: intact, this commit's (unless ``other_commit``), ``config``'s, current,
+    and not claimed by another machine (unless ``take_over``). Raises ``CheckpointError`` with the reason."""
     folder = Path(folder)
     path = folder / KEPT_NAME
     kept = load_checked(path, kind="kept", experiment=None if config is None else config.experiment)
@@ -231,9 +237,10 @@ def load_kept_state(folder: Path, config: TrainConfig | None = None, *, take_ove
         diff = sorted(k for k, v in config.to_dict().items() if saved.to_dict().get(k) != v)
         raise CheckpointError(f"{path} was kept for another config (differs in {', '.join(diff)})")
     here = git_commit()["commit"]
-    if kept["code"]["commit"] != here:
+    if kept["code"]["commit"] != here and not other_commit:
         raise CheckpointError(f"{path} was written by commit {kept['code']['commit']}, this checkout is {here}: "
-                              "resume it from a checkout of that commit (git worktree add DIR COMMIT)")  # fmt: skip
+                              "resume it from a checkout of that commit (git worktree add DIR COMMIT), or here with "
+                              "--other-commit if this commit's code is meant to carry the run on")  # fmt: skip
     claim = read_claim(folder)
     if claim is not None:
         if claim["run_id"] != kept["run"]["run_id"]:
@@ -282,13 +289,18 @@ def episode_rows(kept: Mapping) -> list[dict]:
 # -- the rebuild ------------------------------------------------------------------------------------------------
 @dataclass
 class RebuildReport:
-    """What a rebuild re-simulated and how it compares with the run as recorded."""
+    """What a rebuild re-simulated and how it compares with the run as recorded.
+
+    ``same_platform``: every decision replayed was first simulated on this numerics platform, so the rebuild was
+    checked to be exact. Otherwise ``realigned`` counts the episodes whose replay ended at another decision than the
+    log's (each one cut at the log's next episode start, or left finished until it)."""
 
     decisions_replayed: int
     transitions: dict[str, int]
     differing: dict[str, int]
     seconds: float
     same_platform: bool
+    realigned: int = 0
 
 
 @dataclass
@@ -299,27 +311,69 @@ class _Worker:
     returns: float
     first: bool
     start_step: int
+    # The log's episode starts of this worker after the one replayed from, in order (realigning replays only).
+    upcoming: list = field(default_factory=list)
+    idle: bool = False  # the replay's episode ended before the log's: the logged actions until its next start lapse
+
+
+def replay_platforms(kept: Mapping, first_step: int, end: int) -> set[str]:
+    """The numerics platforms that first simulated the decisions ``first_step`` to ``end`` (the run's lineage)."""
+    return {s["platform"] for s in kept["run"]["segments"] if s["from_step"] < end and s["to_step"] > first_step}
 
 
 def rebuild(trainer: Any, kept: Mapping, state_of: Callable[[Any, str], np.ndarray]) -> RebuildReport:
     """Re-simulate the decision log into ``trainer``: its replay buffers, stitchers, returns and env workers.
 
     ``state_of(result, agent)`` is the stored state of ``agent`` in a step result (the policy's ``stored_state``).
-    """
+    Where every replayed decision was simulated on this platform the replay must match the log exactly (episode
+    ends, transition counts, digests, returns), or the kept state is refused. Where some were simulated on another
+    platform, the env may round differently there and an episode may end at another decision than logged: the
+    replay then follows the log's actions and episode starts and realigns to them (``RebuildReport.realigned``),
+    and the buffers hold the newest transitions the replay made, counted back from the run's recorded totals."""
     start_time = time.perf_counter()
     cfg: TrainConfig = trainer.config
     log: DecisionLog = trainer.decisions
     end, workers = int(kept["step"]), cfg.num_workers
     stored = {kind: int(n) for kind, n in kept["stored"].items()}
     plan = log.plan(stored, cfg.buffer_size, workers)
-    same_platform = kept["run"]["segments"][-1]["platform"] == numerics_platform()
+    same_platform = replay_platforms(kept, min(s.step for s in plan.starts), end) == {numerics_platform()}
+    if same_platform:
+        return _exact_rebuild(trainer, kept, state_of, plan, start_time)
+    # A replay on another platform may make fewer transitions than the run did: start it earlier, with a margin.
+    for margin in (cfg.buffer_size // 4, max(stored.values(), default=0)):
+        wider = log.plan(stored, cfg.buffer_size + margin, workers)
+        report = _realigned_rebuild(trainer, kept, state_of, wider, start_time)
+        if report is not None:
+            return report
+    raise CheckpointError("the replay on this platform made fewer transitions than the replay buffers hold, even "
+                          "from the run's first decision")  # fmt: skip
+
+
+def _start_workers(cfg: TrainConfig, plan: ReplayPlan, log: DecisionLog | None = None) -> list[_Worker]:
     env_kwargs = {"experiment": cfg.experiment, **cfg.env}
-    replays: list[_Worker] = []
+    replays = []
     for start in plan.starts:
         runner = EnvRunner(env_kwargs, cfg.seed, start.worker)
         runner.episode = start.episode
+        upcoming = [] if log is None else sorted((s for s in log.starts if s.worker == start.worker
+                                                  and s.step > start.step), key=lambda s: s.step)  # fmt: skip
         replays.append(_Worker(runner, MacroTransitionStitcher(cfg.bootstrap_truncation), runner.reset(), 0.0, True,
-                               start.step))  # fmt: skip
+                               start.step, upcoming))  # fmt: skip
+    return replays
+
+
+def _close_transitions(w: _Worker, result: Any, state_of: Callable) -> list[MacroTransition]:
+    return w.stitcher.step(result.rewards, result.terminations, result.truncations, result.infos,
+                           lambda a, r=result: state_of(r, a))  # fmt: skip
+
+
+def _exact_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: ReplayPlan,
+                   start_time: float) -> RebuildReport:  # fmt: skip
+    cfg: TrainConfig = trainer.config
+    log: DecisionLog = trainer.decisions
+    end, workers = int(kept["step"]), cfg.num_workers
+    stored = {kind: int(n) for kind, n in kept["stored"].items()}
+    replays = _start_workers(cfg, plan)
     next_index = dict(plan.first_index)
     first_needed = {kind: max(0, n - cfg.buffer_size) for kind, n in stored.items()}
     slots: dict[str, dict[int, MacroTransition]] = {kind: {} for kind in stored}
@@ -333,9 +387,7 @@ def rebuild(trainer: Any, kept: Mapping, state_of: Callable[[Any, str], np.ndarr
             replayed += 1
             result = w.result
             if not (w.first and w.runner.episode > 0):  # an episode's reset after another's end was not absorbed
-                closed = w.stitcher.step(result.rewards, result.terminations, result.truncations, result.infos,
-                                         lambda a, r=result: state_of(r, a))  # fmt: skip
-                for transition in closed:
+                for transition in _close_transitions(w, result, state_of):
                     kind = trainer.policy.agent_types[transition.agent]
                     if t > plan.threshold:
                         index = next_index[kind]
@@ -350,8 +402,7 @@ def rebuild(trainer: Any, kept: Mapping, state_of: Callable[[Any, str], np.ndarr
                     if (t % workers, t) not in starts_by_step:
                         raise CheckpointError(f"the replay diverged from the run's log: env worker {t % workers}'s "
                                               f"episode {result.episode} starts at decision {t} here, not as logged "
-                                              f"(recorded on {kept['run']['segments'][-1]['platform']}, replayed on "
-                                              f"{numerics_platform()})")  # fmt: skip
+                                              f"(simulated on {numerics_platform()} as the log was)")  # fmt: skip
             w.first = False
             agent = result.ready_agent
             if agent is None:
@@ -359,25 +410,109 @@ def rebuild(trainer: Any, kept: Mapping, state_of: Callable[[Any, str], np.ndarr
             action = int(log.actions[t])
             w.stitcher.opened(agent, state_of(result, agent), action)
             w.result = w.runner.step({agent: action})
+        for kind, count in stored.items():
+            if next_index[kind] != count:
+                raise CheckpointError(f"the replay diverged from the run's log: it stored {next_index[kind]} {kind} "
+                                      f"transitions, the run {count}")  # fmt: skip
     except BaseException:
         for w in replays:
             w.runner.close()
         raise
-    for kind, count in stored.items():
-        if next_index[kind] != count:
-            for w in replays:
-                w.runner.close()
-            raise CheckpointError(f"the replay diverged from the run's log: it stored {next_index[kind]} {kind} "
-                                  f"transitions, the run {count}")  # fmt: skip
+    rows = {kind: [slots[kind][s] for s in range(len(slots[kind]))] for kind in stored}
+    differing = _install(trainer, kept, replays, rows)
+    if any(differing.values()):
+        raise CheckpointError(f"the rebuilt replay buffers differ from the recorded ones ({differing} transitions) "
+                              f"on the platform they were recorded on ({numerics_platform()})")  # fmt: skip
+    recorded_returns = [float(r) for r in kept["returns"]]
+    if recorded_returns != trainer.returns:
+        raise CheckpointError(f"the rebuilt episodes' returns {trainer.returns} differ from the recorded "
+                              f"{recorded_returns}")  # fmt: skip
+    return RebuildReport(replayed, {k: len(v) for k, v in rows.items()}, differing,
+                         time.perf_counter() - start_time, True)  # fmt: skip
+
+
+def _realigned_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: ReplayPlan,
+                       start_time: float) -> RebuildReport | None:  # fmt: skip
+    """The replay of a log (partly) simulated on another platform; None if it made too few transitions."""
+    cfg: TrainConfig = trainer.config
+    log: DecisionLog = trainer.decisions
+    end, workers = int(kept["step"]), cfg.num_workers
+    stored = {kind: int(n) for kind, n in kept["stored"].items()}
+    needed = {kind: min(n, cfg.buffer_size) for kind, n in stored.items()}
+    replays = _start_workers(cfg, plan, log)
+    newest: dict[str, deque] = {kind: deque(maxlen=n) for kind, n in needed.items()}
+    replayed = realigned = 0
+    try:
+        for t in range(min(w.start_step for w in replays), end):
+            w = replays[t % workers]
+            if t < w.start_step:
+                continue
+            logged_start = w.upcoming[0] if w.upcoming and w.upcoming[0].step == t else None
+            if w.idle and logged_start is None:
+                continue  # the replay's episode is over; this logged action was taken in the log's longer one
+            replayed += 1
+            result = w.result
+            if not w.idle and not (w.first and w.runner.episode > 0):
+                for transition in _close_transitions(w, result, state_of):
+                    if t > plan.threshold:
+                        newest[trainer.policy.agent_types[transition.agent]].append(transition)
+                w.returns += sum(result.rewards.values())
+                if result.done:
+                    w.stitcher.reset()
+                    w.returns = 0.0
+                    result = result.next_episode
+                    if logged_start is None:  # ended before the log's episode did: wait for the log's next start
+                        w.idle, w.result = True, result
+                        w.runner.finished = None  # a snapshot is the new episode's start, not the ended one
+                        realigned += 1
+                        continue
+            if logged_start is not None:
+                w.upcoming.pop(0)
+                if result.episode != logged_start.episode:  # the log's episode ended here, the replay's had not:
+                    w.stitcher.reset()  # cut it, its open macro-actions unstored
+                    w.returns = 0.0
+                    realigned += 1
+                    w.runner.episode = logged_start.episode
+                    result = w.runner.reset()
+                w.idle = False
+            w.first = False
+            agent = result.ready_agent
+            if agent is None:
+                raise CheckpointError(f"the replay reached decision {t} with no agent ready and no episode end")
+            action = int(log.actions[t])
+            w.stitcher.opened(agent, state_of(result, agent), action)
+            w.result = w.runner.step({agent: action})
+    except BaseException:
+        for w in replays:
+            w.runner.close()
+        raise
+    if any(len(newest[kind]) < n for kind, n in needed.items()):
+        for w in replays:
+            w.runner.close()
+        return None
+    # The newest transitions take the run's last indices, so the FIFO's write position (kept) is where it was.
+    rows = {}
+    for kind, transitions in newest.items():
+        first = stored[kind] - len(transitions)
+        by_slot = {(first + i) % cfg.buffer_size: tr for i, tr in enumerate(transitions)}
+        rows[kind] = [by_slot[s] for s in range(len(by_slot))]
+    differing = _install(trainer, kept, replays, rows)
+    return RebuildReport(replayed, {k: len(v) for k, v in rows.items()}, differing,
+                         time.perf_counter() - start_time, False, realigned)  # fmt: skip
+
+
+def _install(trainer: Any, kept: Mapping, replays: list[_Worker], rows: dict[str, list[MacroTransition]]) -> dict:
+    """Fill the buffers with ``rows`` (slot order) and hand the replayed episodes to the trainer's env pool;
+    returns, by type, how many slots' digests differ from the recorded ones."""
     differing = {}
     for kind, learner in trainer.policy.learners.items():
-        rows = [slots[kind][s] for s in range(len(slots[kind]))]
-        for chunk in range(0, len(rows), 256):
-            add_transitions(learner.buffer, rows[chunk : chunk + 256])
+        kind_rows = rows.get(kind, [])
+        for chunk in range(0, len(kind_rows), 256):
+            add_transitions(learner.buffer, kind_rows[chunk : chunk + 256])
         learner.buffer.writer.load_state_dict(dict(kept["writers"][kind]))
         ring = trainer.digests[kind]
         ring.values[:] = 0
-        ring.write(0, rows)
+        ring.write(0, kind_rows)
         recorded = kept["digests"][kind].numpy()
         differing[kind] = int(np.count_nonzero(ring.values[: len(recorded)] != recorded))
     trainer.stitchers = [w.stitcher for w in replays]
@@ -386,16 +521,8 @@ def rebuild(trainer: Any, kept: Mapping, state_of: Callable[[Any, str], np.ndarr
     for w in replays:
         w.runner.close()
     trainer.held = list(trainer.pool.restore(snapshots))
-    trainer.in_flight = [False] * workers
-    if same_platform and any(differing.values()):
-        raise CheckpointError(f"the rebuilt replay buffers differ from the recorded ones ({differing} transitions) "
-                              f"on the platform they were recorded on ({numerics_platform()})")  # fmt: skip
-    recorded_returns = [float(r) for r in kept["returns"]]
-    if same_platform and recorded_returns != trainer.returns:
-        raise CheckpointError(f"the rebuilt episodes' returns {trainer.returns} differ from the recorded "
-                              f"{recorded_returns}")  # fmt: skip
-    return RebuildReport(replayed, {k: len(v) for k, v in slots.items()}, differing,
-                         time.perf_counter() - start_time, same_platform)  # fmt: skip
+    trainer.in_flight = [False] * len(replays)
+    return differing
 
 
 def new_segment(step: int) -> dict:

@@ -59,6 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="with --resume-kept: take a run that another machine claimed (only when that one is gone)",
     )
+    parser.add_argument(
+        "--other-commit",
+        action="store_true",
+        help="with --resume-kept: continue a kept state written by another commit with this one's code (the run's "
+        "lineage records each segment's commit; the result is then not one commit's)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -77,12 +83,19 @@ def main(argv: list[str] | None = None) -> int:
             if args.run_dir is None:
                 raise ConfigError("--resume-kept needs --run-dir: the fresh folder the run continues in")
             trainer = Trainer.resume_from_kept(args.resume_kept, args.run_dir, take_over=args.take_over,
+                                               other_commit=args.other_commit,
                                                progress=not args.no_progress,
                                                keep_to=args.keep_to or args.resume_kept)  # fmt: skip
             report = trainer.rebuild_report
             print(
                 f"marl-train: rebuilt {report.transitions} transitions from {report.decisions_replayed} decisions "
-                f"in {report.seconds:.1f} s (differing from the recorded: {report.differing})",
+                f"in {report.seconds:.1f} s (differing from the recorded: {report.differing}"
+                + (
+                    ""
+                    if report.same_platform
+                    else f"; partly simulated on another platform, {report.realigned} episodes realigned to the log"
+                )
+                + ")",
                 file=sys.stderr,
             )
         else:

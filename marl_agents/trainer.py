@@ -250,11 +250,11 @@ class Trainer:
 
     @classmethod
     def resume_from_kept(cls, folder: Path, run_dir: Path, config: TrainConfig | None = None, *,
-                         take_over: bool = False, **kwargs: Any) -> Trainer:  # fmt: skip
+                         take_over: bool = False, other_commit: bool = False, **kwargs: Any) -> Trainer:  # fmt: skip
         """Continue a run from the kept state in ``folder`` in a fresh ``run_dir``, rebuilding its replay buffers
         by re-simulating the logged decisions (``marl_agents.kept_state``). Refuses a damaged, foreign, stale or
         claimed kept state, and a ``run_dir`` that already holds a run, before anything is trained."""
-        kept = load_kept_state(folder, config, take_over=take_over)
+        kept = load_kept_state(folder, config, take_over=take_over, other_commit=other_commit)
         run_dir = Path(run_dir)
         if (run_dir / "checkpoint.pt").exists() or (run_dir / "policies").exists():
             raise CheckpointError(f"{run_dir} already holds a run; resume it with Trainer.resume, or rebuild the kept "
@@ -289,7 +289,8 @@ class Trainer:
         # The episode each worker last acted in (the held result's, ended or not); -1 before its first action.
         self._episode_seen = [h.episode if self.step > k else -1 for k, h in enumerate(self.held)]
         rebuilt = {"seconds": round(report.seconds, 2), "decisions_replayed": report.decisions_replayed,
-                   "differing_transitions": report.differing}  # fmt: skip
+                   "differing_transitions": report.differing, "same_platform": report.same_platform,
+                   "realigned_episodes": report.realigned}  # fmt: skip
         self.run_info["segments"].append({**new_segment(self.step), "rebuilt": rebuilt})
         self.logger.replay_rows(rows)
         self._set_rng(kept["rng"])

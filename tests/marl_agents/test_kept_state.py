@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from marl_agents import kept_state
-from marl_agents.checkpoint import CheckpointError, load_checked
+from marl_agents.checkpoint import DIGEST_KEY, CheckpointError, load_checked, save_atomic
 from marl_agents.config import train_config
 from marl_agents.decision_log import DecisionLog
 from marl_agents.kept_state import CLAIM_NAME, KEPT_NAME, pack_tensors, unpack_tensors
@@ -159,6 +159,81 @@ def test_kept_state_of_another_commit_or_config_is_refused(runs, tmp_path, monke
     with pytest.raises(CheckpointError, match="was written by commit .* this checkout is f{40}"):
         Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
     assert not (tmp_path / "fresh").exists()
+
+
+def test_another_commit_carries_a_kept_state_on_only_when_asked_and_the_lineage_says_so(runs, tmp_path, monkeypatch):
+    kept = _copy_kept(runs, tmp_path)
+    monkeypatch.setattr(kept_state, "git_commit", lambda: {"commit": "e" * 40, "dirty": False})
+    with pytest.raises(CheckpointError, match="--other-commit"):
+        Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
+    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", other_commit=True, progress=False, tracker=False)
+    assert trainer.run_info["segments"][-1]["commit"] == "e" * 40
+    assert trainer.run_info["segments"][0]["commit"] != "e" * 40
+    trainer.close()
+
+
+def _as_if_simulated_elsewhere(runs, tmp_path, shifts: dict[int, int], name: str = "kept") -> Path:
+    """The fixture's kept state as another platform would have logged it: its segments on platform
+    ``elsewhere``, and episode ``e``'s logged start moved by ``shifts[e]`` decisions (where that platform's physics
+    ended the episode before at another decision)."""
+    kept = tmp_path / name
+    shutil.copytree(runs["kept"], kept)
+    payload = load_checked(kept / KEPT_NAME, kind="kept")
+    starts = payload["decisions"]["starts"].clone()
+    for row in starts:
+        row[2] += shifts.get(int(row[1]), 0)
+    payload["decisions"]["starts"] = starts
+    for segment in payload["run"]["segments"]:
+        segment["platform"] = "elsewhere"
+    body = {k: v for k, v in payload.items() if k not in ("format", DIGEST_KEY)}
+    save_atomic(body, kept / KEPT_NAME)
+    return kept
+
+
+SHIFTS = {2: +2, 3: -2}  # episode 1 ends 2 decisions later there (idle here), episode 2 2 decisions sooner (cut)
+
+
+def test_a_log_from_another_platform_is_realigned_where_its_episodes_end_elsewhere(runs, tmp_path):
+    logged = DecisionLog.from_state_dict(load_checked(runs["kept"] / KEPT_NAME, kind="kept")["decisions"])
+    assert [s.step for s in logged.starts if s.episode in SHIFTS] == [18, 27]  # episodes of 9 decisions
+    kept = _as_if_simulated_elsewhere(runs, tmp_path, SHIFTS)
+    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
+    report = trainer.rebuild_report
+    assert not report.same_platform and report.realigned == 2
+    assert report.transitions == {"rescue": 20} and len(trainer.policy.learners["rescue"].buffer) == 20
+    assert trainer.run_info["segments"][-1]["rebuilt"]["realigned_episodes"] == 2
+    trainer.train()
+    trainer.close()
+    # The same edited log on the platform that (supposedly) wrote it is a diverged replay: refused.
+    same = _as_if_simulated_elsewhere(runs, tmp_path, SHIFTS, name="same")
+    payload = load_checked(same / KEPT_NAME, kind="kept")
+    for segment in payload["run"]["segments"]:
+        segment["platform"] = kept_state.numerics_platform()
+    save_atomic({k: v for k, v in payload.items() if k not in ("format", DIGEST_KEY)}, same / KEPT_NAME)
+    with pytest.raises(CheckpointError, match="the replay diverged from the run's log"):
+        Trainer.resume_from_kept(same, tmp_path / "refused", progress=False, tracker=False)
+
+
+def test_after_a_move_to_another_platform_the_run_is_exact_again_there(runs, tmp_path):
+    """Realigned once, a run's next kept state (whose replay window still reaches back into the other platform's
+    decisions) rebuilds the same buffers here, and the run ends with the same policy as without that second stop."""
+    kept = _as_if_simulated_elsewhere(runs, tmp_path, SHIFTS)
+    straight = Trainer.resume_from_kept(kept, tmp_path / "straight", progress=False, tracker=False)
+    straight.train()
+    straight.close()
+    stopped = Trainer.resume_from_kept(kept, tmp_path / "stopped", progress=False, tracker=False,
+                                       keep_to=tmp_path / "kept_40")  # fmt: skip
+    while stopped.step < 40:
+        stopped._one_step()
+    stopped.save_checkpoint()
+    stopped.close()
+    again = Trainer.resume_from_kept(tmp_path / "kept_40", tmp_path / "again", progress=False, tracker=False)
+    assert not again.rebuild_report.same_platform and again.rebuild_report.differing == {"rescue": 0}
+    again.train()
+    again.close()
+    total = runs["config"].total_steps
+    _assert_same(_policy(tmp_path / "again", total), _policy(tmp_path / "straight", total), "policy")
+    assert _rows(tmp_path / "again") == _rows(tmp_path / "straight")
 
 
 def test_a_run_claimed_elsewhere_is_taken_over_only_when_asked(runs, tmp_path):
