@@ -11,10 +11,16 @@ machine can do alone: ``record`` on machine A, commit the folder, ``check`` on m
 its kept state written. It keeps, under ``OUT/<platform>/``, the kept state at the midpoint, the uninterrupted run's
 final policy and its evaluation, and ``record.json`` (the machine, CPU, platform and commit). ``check`` takes every
 record of another platform, resumes its kept state in a temporary folder here (so it must run from a checkout of
-the record's commit: ``git worktree add DIR COMMIT``; it says so otherwise), trains to the end, and writes
-``OUT/<record platform>/check_<this platform>.json``: the transitions whose rebuilt digests differ, whether the
-final policy equals the recorded one bit for bit (and the largest weight difference), and both policies'
-evaluations on the same seeded test episodes.
+the record's commit, or a later one, which the check names beside the record's), trains to the end, and writes
+``OUT/<record platform>/check_<this platform>.json``: the transitions whose rebuilt digests differ and the episodes
+realigned, whether the final policy equals the recorded one bit for bit (and the largest weight difference), and
+both policies' evaluations on this platform's seeded test episodes beside the record's own.
+
+Under portable numerics (``marl_agents.numerics``: every library pinned to its AVX2 code and float32) the platform
+is ``x86_64-portable-avx2`` on every CPU model, and the check compares by CPU model (``host_cpu``):
+
+    python -m marl_agents.numerics python -m benchmarks.cross_machine record
+    python -m marl_agents.numerics python -m benchmarks.cross_machine check   # on another CPU model
 """
 
 from __future__ import annotations
@@ -43,14 +49,29 @@ def _final_policy(run_dir: Path) -> dict:
     return load_checked(latest_policy(run_dir), kind="policy")["policy"]
 
 
-def _evaluate(run_dir: Path, episodes: int) -> dict:
+def _evaluate(run_dir: Path, episodes: int, weights: dict | None = None) -> dict:
+    """The run's final policy (or ``weights`` in its networks) on the run's seeded test episodes, here."""
     from marl_agents.evaluate import load_policy, run_episodes, summarize
 
     config, policy, _ = load_policy(run_dir)
+    if weights is not None:
+        policy.load_policy_state_dict(weights)
     records = run_episodes(config, policy, episodes, progress=False)
     summary = summarize(records, cutoffs=(1000, 2000))
     return {"summary": summary, "objects": [int(r["objects"][-1]) for r in records],
             "ticks": [int(r["ticks"][-1]) for r in records]}  # fmt: skip
+
+
+def host_cpu() -> str:
+    """The CPU model as LLVM names it (``znver3``), which a portable platform's name does not say."""
+    import llvmlite.binding
+
+    return llvmlite.binding.get_host_cpu_name()
+
+
+def _same_machine_kind(info: dict, platform: str) -> bool:
+    recorded_cpu = info.get("host_cpu", info["platform"].rsplit("-", 1)[-1])
+    return info["platform"] == platform and recorded_cpu == host_cpu()
 
 
 def _tensors(tree) -> list[tuple[str, torch.Tensor]]:
@@ -106,7 +127,8 @@ def record(out: Path, experiment: str = EXPERIMENT, values: dict | None = None, 
         torch.save(_final_policy(Path(tmp) / "reference"), folder / "reference_policy.pt")
         evaluation = _evaluate(Path(tmp) / "reference", episodes)
     info = {"experiment": experiment, "config": values, "midpoint": midpoint, "episodes": episodes,
-            "machine": machine_id(), "cpu": cpu_model(), "platform": platform, "code": git_commit(),
+            "machine": machine_id(), "cpu": cpu_model(), "host_cpu": host_cpu(), "platform": platform,
+            "code": git_commit(),
             "evaluation": evaluation}  # fmt: skip
     (folder / "record.json").write_text(json.dumps(info, indent=1) + "\n")
     return folder
@@ -121,22 +143,28 @@ def check(out: Path) -> list[Path]:
     written = []
     for record_file in sorted(out.glob("*/record.json")):
         info = json.loads(record_file.read_text())
-        if info["platform"] == here:
+        if _same_machine_kind(info, here):
             continue
         folder = record_file.parent
         with tempfile.TemporaryDirectory() as tmp:
-            trainer = Trainer.resume_from_kept(folder / "kept", Path(tmp) / "resumed", progress=False, tracker=False)
+            # From a later commit too (the record names its own): the rebuild code is what changes between them.
+            trainer = Trainer.resume_from_kept(folder / "kept", Path(tmp) / "resumed", progress=False, tracker=False,
+                                               other_commit=True)  # fmt: skip
             report = trainer.rebuild_report
             trainer.train()
             trainer.close()
             reference = torch.load(folder / "reference_policy.pt", weights_only=True)
-            result = {"record_platform": info["platform"], "platform": here, "cpu": cpu_model(), "code": git_commit(),
+            result = {"record_platform": info["platform"], "platform": here, "cpu": cpu_model(),
+                      "record_host_cpu": info.get("host_cpu"), "host_cpu": host_cpu(), "code": git_commit(),
+                      "record_code": info["code"],
                       "rebuild": {"transitions": report.transitions, "differing": report.differing,
-                                  "seconds": round(report.seconds, 2)},
+                                  "realigned_episodes": report.realigned, "seconds": round(report.seconds, 2)},
                       "final_policy": compare_policies(_final_policy(Path(tmp) / "resumed"), reference),
                       "evaluation_here": _evaluate(Path(tmp) / "resumed", info["episodes"]),
+                      # The recorded policy on this platform's env: what the env's own rounding changes alone.
+                      "evaluation_recorded_policy_here": _evaluate(Path(tmp) / "resumed", info["episodes"], reference),
                       "evaluation_recorded": info["evaluation"]}  # fmt: skip
-        path = folder / f"check_{here}.json"
+        path = folder / f"check_{here if host_cpu() in here else f'{here}-{host_cpu()}'}.json"
         path.write_text(json.dumps(result, indent=1) + "\n")
         written.append(path)
     return written

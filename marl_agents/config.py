@@ -28,6 +28,7 @@ from typing import Any
 import yaml
 
 from marl_agents.errors import ConfigError
+from marl_agents.numerics import NUMERICS
 
 # Per-robot budgets (docs/behaviour.md#learner): the team budget is this times the robot count, for the costliest
 # type present.
@@ -102,6 +103,10 @@ class TrainConfig:
     """auto (CUDA if present), cpu or cuda."""
     amp: bool = True
     """Mixed-precision updates: float16 with a gradient scaler on CUDA, bfloat16 on CPUs that have it natively."""
+    numerics: str = "native"
+    """native (each library's fastest code for this CPU, bfloat16 where the CPU has it: exact on one CPU model) or
+    portable (every library pinned to its AVX2 code and float32: the same numbers on every x86-64 CPU, so a run
+    moves between CPU models bit for bit; marl-train sets the pins itself, see marl_agents.numerics)."""
     channels_last: bool = True
     """Networks and batches in channels-last layout (faster convolutions on CPUs and GPUs)."""
     overlap_updates: bool = False
@@ -148,6 +153,7 @@ class TrainConfig:
         _choice("discount", self.discount, DISCOUNTS)
         _choice("device", self.device, DEVICES)
         _choice("workers_backend", self.workers_backend, WORKER_BACKENDS)
+        _choice("numerics", self.numerics, NUMERICS)
         _choice("logger", self.logger, TRACKERS)  # the package is checked when a run starts (marl-eval needs none)
         if self.workers_backend == "ray" and importlib.util.find_spec("ray") is None:
             raise ConfigError("workers_backend=ray needs Ray: pip install 'spatial-intention-maps[cluster]'")

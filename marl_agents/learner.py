@@ -33,6 +33,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from marl_agents.config import TrainConfig
 from marl_agents.networks import FlatQValues, build_network, mark_target_statistics
+from marl_agents.numerics import portable_active
 from marl_agents.optimizers import OPTIMIZERS
 from marl_agents.replay import DURATION_KEY, add_transitions, make_replay_buffer, sample_batch
 from marl_agents.transitions import MacroTransition
@@ -57,10 +58,11 @@ class Precision:
 
     @classmethod
     def for_device(cls, device: torch.device, amp: bool) -> Precision:
-        """float16 with a gradient scaler on CUDA; bfloat16 on a CPU that has it natively; else float32."""
+        """float16 with a gradient scaler on CUDA; bfloat16 on a CPU that has it natively (not under portable
+        numerics, which compute the same on every CPU); else float32."""
         if amp and device.type == "cuda":
             return cls("cuda", torch.float16)
-        if amp and device.type == "cpu" and cpu_has_native_bfloat16():
+        if amp and device.type == "cpu" and cpu_has_native_bfloat16() and not portable_active():
             return cls("cpu", torch.bfloat16)
         return cls(device.type, None)
 

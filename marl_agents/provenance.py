@@ -51,8 +51,14 @@ def cpu_model() -> str:
 
 
 def numerics_platform() -> str:
-    """``<machine>-<cpu>``: the CPU model numba compiles for, which also decides numpy's and OpenCV's SIMD paths."""
+    """``<machine>-<cpu>``: the CPU model numba compiles for, which also decides numpy's and OpenCV's SIMD paths;
+    ``<machine>-portable-avx2`` in a process pinned to the same numerics on every CPU (``marl_agents.numerics``)."""
     import llvmlite.binding
+
+    from marl_agents.numerics import portable_active, portable_platform_name
+
+    if portable_active():
+        return portable_platform_name()
 
     return f"{platform.machine()}-{llvmlite.binding.get_host_cpu_name()}"
 

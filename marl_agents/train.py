@@ -5,6 +5,7 @@
     marl-train --resume runs/my_run
     marl-train lifting_4-small_empty-ours network=smooth --keep-to kept/lifting_4   # also keep a few-MB state there
     marl-train --resume-kept kept/lifting_4 --run-dir runs/again    # on a fresh machine: rebuild from the kept state
+    marl-train lifting_4-small_empty-ours numerics=portable   # the same numbers on every x86-64 CPU model
 
 The paper's schedule comes from the experiment name; any config key can be overridden as key=value (values are
 read as YAML; env keywords as env.<name>=...). Ctrl-C saves a checkpoint and stops; --resume continues exactly.
@@ -22,7 +23,8 @@ import sys
 from pathlib import Path
 
 from marl_agents.checkpoint import CheckpointError
-from marl_agents.config import ConfigError, config_keys_help, parse_overrides, train_config
+from marl_agents.config import ConfigError, config_keys_help, from_dict, load_config, parse_overrides, train_config
+from marl_agents.numerics import portable_active, restart_portable
 from sim_env.cli import CommandParser, refuse
 
 INTERRUPTED = 130  # the shell's status for a command stopped by SIGINT
@@ -69,8 +71,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _requested_numerics(args: argparse.Namespace) -> str:
+    """The ``numerics`` of the run this command trains: the given config's, or the one it resumes."""
+    if args.resume is not None:
+        return load_config(Path(args.resume) / "config.yaml").numerics
+    if args.resume_kept is not None:
+        from marl_agents.checkpoint import load_checked
+
+        return from_dict(load_checked(Path(args.resume_kept) / "kept_state.pt", kind="kept")["config"]).numerics
+    if args.experiment is None:
+        return "native"
+    return train_config(args.experiment, **parse_overrides(args.overrides)).numerics
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        if _requested_numerics(args) == "portable" and not portable_active():
+            restart_portable(sys.argv[1:] if argv is None else argv)  # the pins must be there before numpy loads
+    except (ConfigError, CheckpointError) as exc:
+        return refuse("marl-train", exc)
     from marl_agents.trainer import Trainer, TrainingInterrupted  # PyTorch from here on
 
     try:

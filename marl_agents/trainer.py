@@ -56,6 +56,7 @@ from marl_agents.kept_state import (
 )
 from marl_agents.logs import RunLogger, check_tracker
 from marl_agents.memory import trim_heap
+from marl_agents.numerics import check_numerics
 from marl_agents.policy import TeamPolicy
 from marl_agents.replay import export_buffer, import_buffer
 from marl_agents.transitions import MacroTransitionStitcher
@@ -167,6 +168,7 @@ class Trainer:
         self.progress = progress
         self._tracker = config.logger if tracker else "none"
         check_tracker(self._tracker)  # before the run folder, as the device: a refused tracker leaves nothing
+        check_numerics(config.numerics)
         self.device = resolve_device(config.device)
         fresh = not self.run_dir.exists()
         self.run_dir.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,8 @@ def test_a_record_checked_on_the_platform_that_wrote_it_is_identical(tmp_path, m
     result = json.loads(written.read_text())
     assert result["rebuild"]["differing"] == {"rescue": 0}
     assert result["final_policy"] == {"identical": True, "max_abs_difference": 0.0}
-    assert result["evaluation_here"] == result["evaluation_recorded"]
+    assert result["evaluation_here"] == result["evaluation_recorded"] == result["evaluation_recorded_policy_here"]
+    assert result["rebuild"]["realigned_episodes"] == 0 and result["record_code"] == info["code"]
     assert written.name == f"check_{provenance.numerics_platform()}.json"
 
 
