@@ -35,8 +35,10 @@ seeds=3
 run() {  # run NETWORK EXPERIMENT... --seeds N
   local net="$1"
   shift
-  python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 --runs-root "$runs_root" \
-      --results "$results" --keep-root "$keep_root" "${take_over[@]}"
+  # numerics=portable: the same numbers on every x86-64 CPU model, so a run moves from session to session (whose CPU
+  # models differ) bit for bit; the pins must be set before Python starts (marl_agents.numerics).
+  python -m marl_agents.numerics python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 \
+      numerics=portable --runs-root "$runs_root" --results "$results" --keep-root "$keep_root" "${take_over[@]}"
 }
 lane_1() {
   for s in $(seq 1 "$seeds"); do
