@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The reproduction campaign of docs/reproduction.md on the paper's full budget, carried from machine to machine by
 # each run's kept state (marl_agents.kept_state: a few MB a run, without the replay buffers, which are rebuilt by
-# re-simulating the logged decisions). Table II is complete; this is Table I's first rows with the smooth network.
+# re-simulating the logged decisions). Table II is complete; this is Table I's first rows with the smooth_ego network
+# (the one CPU network whose lifting teams learn to deliver: docs/reproduction.md's probes), the paper's SGD recipe.
 # Two lanes run side by side, one process each with one PyTorch thread, one per core:
 #   lane 1: lifting_4-small_empty-ours, then pushing_4-small_empty-ours;
 #   lane 2: lifting_4-small_empty-base, then pushing_4-small_empty-base;
@@ -29,7 +30,7 @@ keep_root="$repo/benchmarks/runs"
 results="$repo/benchmarks/results/paper"
 take_over=()
 state_dir="$HOME/sim-runs"
-network=smooth
+network=smooth_ego
 seeds=3
 
 run() {  # run NETWORK EXPERIMENT... --seeds N
