@@ -5,6 +5,7 @@
     nox -s slow
     nox -s bench_env -- --seconds 3       # arguments after -- go to python -m benchmarks.bench_env
     nox -s bench_learner                  # learner updates/s, replay memory, training decisions/s
+    nox -s bench_numerics                 # what numerics=portable costs against native
     nox -s behaviour                      # the env's seeded behaviour against the recorded hashes (-- --write)
     nox -s lower_bounds                   # the fast tests on the oldest admitted dependency versions
     nox -s inspector                      # marl-inspect's tests, in headless Chromium too (installed when missing)
@@ -140,6 +141,14 @@ def bench_learner(session: nox.Session) -> None:
     times env workers as Ray actors."""
     _install_with_torch(session, ".[agents,cluster]")
     session.run("python", "-m", "benchmarks.bench_learner", *session.posargs)
+
+
+@nox.session(python=PYTHON)
+def bench_numerics(session: nox.Session) -> None:
+    """What numerics=portable costs: env decisions and updates per second against native
+    (benchmarks/results/bench_numerics.json)."""
+    _install_with_torch(session, ".[agents]")
+    session.run("python", "-m", "benchmarks.bench_numerics", *session.posargs)
 
 
 @nox.session(python=PYTHON)
