@@ -367,6 +367,16 @@ def _close_transitions(w: _Worker, result: Any, state_of: Callable) -> list[Macr
                            lambda a, r=result: state_of(r, a))  # fmt: skip
 
 
+def _take_logged_action(w: _Worker, result: Any, log: DecisionLog, t: int, state_of: Callable) -> None:
+    """The ready agent of ``result`` takes the log's action of decision ``t``."""
+    agent = result.ready_agent
+    if agent is None:
+        raise CheckpointError(f"the replay diverged from the run's log at decision {t}: no agent is ready")
+    action = int(log.actions[t])
+    w.stitcher.opened(agent, state_of(result, agent), action)
+    w.result = w.runner.step({agent: action})
+
+
 def _exact_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: ReplayPlan,
                    start_time: float) -> RebuildReport:  # fmt: skip
     cfg: TrainConfig = trainer.config
@@ -404,12 +414,7 @@ def _exact_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: Replay
                                               f"episode {result.episode} starts at decision {t} here, not as logged "
                                               f"(simulated on {numerics_platform()} as the log was)")  # fmt: skip
             w.first = False
-            agent = result.ready_agent
-            if agent is None:
-                raise CheckpointError(f"the replay diverged from the run's log at decision {t}: no agent is ready")
-            action = int(log.actions[t])
-            w.stitcher.opened(agent, state_of(result, agent), action)
-            w.result = w.runner.step({agent: action})
+            _take_logged_action(w, result, log, t, state_of)
         for kind, count in stored.items():
             if next_index[kind] != count:
                 raise CheckpointError(f"the replay diverged from the run's log: it stored {next_index[kind]} {kind} "
@@ -476,12 +481,7 @@ def _realigned_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: Re
                     result = w.runner.reset()
                 w.idle = False
             w.first = False
-            agent = result.ready_agent
-            if agent is None:
-                raise CheckpointError(f"the replay reached decision {t} with no agent ready and no episode end")
-            action = int(log.actions[t])
-            w.stitcher.opened(agent, state_of(result, agent), action)
-            w.result = w.runner.step({agent: action})
+            _take_logged_action(w, result, log, t, state_of)
     except BaseException:
         for w in replays:
             w.runner.close()
