@@ -73,6 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m marl_agents.numerics [COMMAND ...]``: run COMMAND with the pins set, or print them as shell
     ``export`` lines (``eval "$(python -m marl_agents.numerics)"``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] in (["-h"], ["--help"]):
+        print("usage: python -m marl_agents.numerics [COMMAND ...]\n\n" + " ".join((main.__doc__ or "").split()))
+        return 0
     if not argv:
         for key, value in PORTABLE_ENVIRONMENT.items():
             print(f"export {key}={shlex.quote(value)}")

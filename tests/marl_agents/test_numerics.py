@@ -62,6 +62,9 @@ def test_the_command_runner_hands_the_pins_to_a_child_whose_numpy_has_no_avx512(
     exports = subprocess.run([sys.executable, "-m", "marl_agents.numerics"], capture_output=True, text=True,
                              check=True).stdout  # fmt: skip
     assert "export NPY_DISABLE_CPU_FEATURES='X86_V4 AVX512_ICL AVX512_SPR'" in exports
+    usage = subprocess.run([sys.executable, "-m", "marl_agents.numerics", "--help"], capture_output=True, text=True,
+                           check=True).stdout  # fmt: skip
+    assert usage.startswith("usage: python -m marl_agents.numerics [COMMAND ...]")
 
 
 @pytest.mark.skipif(not X86, reason="portable numerics pin x86-64 CPUs")

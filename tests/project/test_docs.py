@@ -59,6 +59,8 @@ def test_docs_print_commands():
 @pytest.mark.parametrize(("page", "command"), COMMANDS, ids=[f"{p}:{c[:40]}" for p, c in COMMANDS])
 def test_documented_command_is_valid(page, command):
     words = shlex.split(command.replace("<run>", "RUN"))
+    if words[:3] == ["python", "-m", "marl_agents.numerics"] and len(words) > 3:
+        words = words[3:]  # a command run under portable numerics: check the command itself
     program = words[0]
     if program in SKIPPED or words[:3] == ["python", "-m", "pytest"]:
         return
