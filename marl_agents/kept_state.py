@@ -301,6 +301,9 @@ class RebuildReport:
     seconds: float
     same_platform: bool
     realigned: int = 0
+    # By env worker, the episode of its latest action: the trainer logs an episode's start when it first acts in
+    # another one (a worker whose replayed episode ended early waits at the next one's start, not yet logged).
+    acted_episodes: tuple[int, ...] = ()
 
 
 @dataclass
@@ -314,6 +317,7 @@ class _Worker:
     # The log's episode starts of this worker after the one replayed from, in order (realigning replays only).
     upcoming: list = field(default_factory=list)
     idle: bool = False  # the replay's episode ended before the log's: the logged actions until its next start lapse
+    acted: int = -1  # the episode of this worker's latest replayed action (-1 before its first)
 
 
 def replay_platforms(kept: Mapping, first_step: int, end: int) -> set[str]:
@@ -374,6 +378,7 @@ def _take_logged_action(w: _Worker, result: Any, log: DecisionLog, t: int, state
         raise CheckpointError(f"the replay diverged from the run's log at decision {t}: no agent is ready")
     action = int(log.actions[t])
     w.stitcher.opened(agent, state_of(result, agent), action)
+    w.acted = result.episode
     w.result = w.runner.step({agent: action})
 
 
@@ -433,7 +438,7 @@ def _exact_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: Replay
         raise CheckpointError(f"the rebuilt episodes' returns {trainer.returns} differ from the recorded "
                               f"{recorded_returns}")  # fmt: skip
     return RebuildReport(replayed, {k: len(v) for k, v in rows.items()}, differing,
-                         time.perf_counter() - start_time, True)  # fmt: skip
+                         time.perf_counter() - start_time, True, 0, tuple(w.acted for w in replays))  # fmt: skip
 
 
 def _realigned_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: ReplayPlan,
@@ -498,7 +503,8 @@ def _realigned_rebuild(trainer: Any, kept: Mapping, state_of: Callable, plan: Re
         rows[kind] = [by_slot[s] for s in range(len(by_slot))]
     differing = _install(trainer, kept, replays, rows)
     return RebuildReport(replayed, {k: len(v) for k, v in rows.items()}, differing,
-                         time.perf_counter() - start_time, False, realigned)  # fmt: skip
+                         time.perf_counter() - start_time, False, realigned,
+                         tuple(w.acted for w in replays))  # fmt: skip
 
 
 def _install(trainer: Any, kept: Mapping, replays: list[_Worker], rows: dict[str, list[MacroTransition]]) -> dict:

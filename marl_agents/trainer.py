@@ -288,8 +288,8 @@ class Trainer:
         self.run_info = kept["run"]
         report = rebuild(self, kept, lambda res, a: self.policy.stored_state(res.observations[a], res.infos[a]))
         self.rebuild_report = report
-        # The episode each worker last acted in (the held result's, ended or not); -1 before its first action.
-        self._episode_seen = [h.episode if self.step > k else -1 for k, h in enumerate(self.held)]
+        # The episode each worker last acted in (ended or not); -1 before its first action.
+        self._episode_seen = list(report.acted_episodes)
         rebuilt = {"seconds": round(report.seconds, 2), "decisions_replayed": report.decisions_replayed,
                    "differing_transitions": report.differing, "same_platform": report.same_platform,
                    "realigned_episodes": report.realigned}  # fmt: skip

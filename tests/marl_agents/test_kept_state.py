@@ -172,17 +172,18 @@ def test_another_commit_carries_a_kept_state_on_only_when_asked_and_the_lineage_
     trainer.close()
 
 
-def _as_if_simulated_elsewhere(runs, tmp_path, shifts: dict[int, int], name: str = "kept") -> Path:
+def _as_if_simulated_elsewhere(runs, tmp_path, shifts: dict[int, int | None], name: str = "kept") -> Path:
     """The fixture's kept state as another platform would have logged it: its segments on platform
-    ``elsewhere``, and episode ``e``'s logged start moved by ``shifts[e]`` decisions (where that platform's physics
-    ended the episode before at another decision)."""
+    ``elsewhere``, and episode ``e``'s logged start moved by ``shifts[e]`` decisions, or not yet logged for None
+    (where that platform's physics ended the episode before at another decision, or not yet)."""
     kept = tmp_path / name
     shutil.copytree(runs["kept"], kept)
     payload = load_checked(kept / KEPT_NAME, kind="kept")
     starts = payload["decisions"]["starts"].clone()
     for row in starts:
-        row[2] += shifts.get(int(row[1]), 0)
-    payload["decisions"]["starts"] = starts
+        row[2] += shifts.get(int(row[1])) or 0
+    keep = [i for i, row in enumerate(starts) if shifts.get(int(row[1]), 0) is not None]
+    payload["decisions"]["starts"] = starts[keep]
     for segment in payload["run"]["segments"]:
         segment["platform"] = "elsewhere"
     body = {k: v for k, v in payload.items() if k not in ("format", DIGEST_KEY)}
@@ -214,10 +215,25 @@ def test_a_log_from_another_platform_is_realigned_where_its_episodes_end_elsewhe
         Trainer.resume_from_kept(same, tmp_path / "refused", progress=False, tracker=False)
 
 
-def test_after_a_move_to_another_platform_the_run_is_exact_again_there(runs, tmp_path):
+# The log's episode 2 still running at the kept decision 30, where the replay's ended at 27: the worker waits at
+# episode 3's start, which the resumed run must then log itself.
+STILL_RUNNING = {3: None}
+
+
+def test_a_replayed_episode_that_ends_before_the_kept_decision_waits_for_the_run_to_start_the_next(runs, tmp_path):
+    kept = _as_if_simulated_elsewhere(runs, tmp_path, STILL_RUNNING)
+    trainer = Trainer.resume_from_kept(kept, tmp_path / "fresh", progress=False, tracker=False)
+    assert trainer.rebuild_report.realigned == 1 and trainer.rebuild_report.acted_episodes == (2,)
+    trainer._one_step()
+    assert [(s.episode, s.step) for s in trainer.decisions.starts][-1] == (3, 30)
+    trainer.close()
+
+
+@pytest.mark.parametrize("shifts", [SHIFTS, STILL_RUNNING], ids=["shifted", "still_running"])
+def test_after_a_move_to_another_platform_the_run_is_exact_again_there(runs, tmp_path, shifts):
     """Realigned once, a run's next kept state (whose replay window still reaches back into the other platform's
     decisions) rebuilds the same buffers here, and the run ends with the same policy as without that second stop."""
-    kept = _as_if_simulated_elsewhere(runs, tmp_path, SHIFTS)
+    kept = _as_if_simulated_elsewhere(runs, tmp_path, shifts)
     straight = Trainer.resume_from_kept(kept, tmp_path / "straight", progress=False, tracker=False)
     straight.train()
     straight.close()
