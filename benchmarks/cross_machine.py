@@ -63,10 +63,9 @@ def _evaluate(run_dir: Path, episodes: int, weights: dict | None = None) -> dict
 
 
 def host_cpu() -> str:
-    """The CPU model as LLVM names it (``znver3``), which a portable platform's name does not say."""
-    import llvmlite.binding
+    from marl_agents.provenance import host_cpu_name
 
-    return llvmlite.binding.get_host_cpu_name()
+    return host_cpu_name()
 
 
 def _same_machine_kind(info: dict, platform: str) -> bool:

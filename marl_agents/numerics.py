@@ -63,10 +63,14 @@ def check_numerics(numerics: str) -> None:
 
 def restart_portable(argv: Sequence[str]) -> NoReturn:
     """Start ``python -m marl_agents.train argv`` again in place of this process, with the pins set."""
-    environ = {**os.environ, **PORTABLE_ENVIRONMENT}
+    _exec_pinned([sys.executable, "-m", "marl_agents.train", *argv])
+
+
+def _exec_pinned(command: Sequence[str]) -> NoReturn:
+    """Replace this process by ``command`` (looked up on PATH) with the pins added to the environment."""
     sys.stdout.flush()
     sys.stderr.flush()
-    os.execve(sys.executable, [sys.executable, "-m", "marl_agents.train", *argv], environ)
+    os.execvpe(command[0], list(command), {**os.environ, **PORTABLE_ENVIRONMENT})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -80,8 +84,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for key, value in PORTABLE_ENVIRONMENT.items():
             print(f"export {key}={shlex.quote(value)}")
         return 0
-    sys.stdout.flush()
-    os.execvpe(argv[0], argv, {**os.environ, **PORTABLE_ENVIRONMENT})
+    _exec_pinned(argv)
 
 
 if __name__ == "__main__":

@@ -53,14 +53,19 @@ def cpu_model() -> str:
 def numerics_platform() -> str:
     """``<machine>-<cpu>``: the CPU model numba compiles for, which also decides numpy's and OpenCV's SIMD paths;
     ``<machine>-portable-avx2`` in a process pinned to the same numerics on every CPU (``marl_agents.numerics``)."""
-    import llvmlite.binding
-
     from marl_agents.numerics import portable_active, portable_platform_name
 
     if portable_active():
         return portable_platform_name()
 
-    return f"{platform.machine()}-{llvmlite.binding.get_host_cpu_name()}"
+    return f"{platform.machine()}-{host_cpu_name()}"
+
+
+def host_cpu_name() -> str:
+    """The CPU model as LLVM names it (``znver3``), which a portable platform's name does not say."""
+    import llvmlite.binding
+
+    return llvmlite.binding.get_host_cpu_name()
 
 
 def machine_id() -> str:
