@@ -17,7 +17,7 @@ import torch
 
 import sim_env
 from benchmarks.paper_layout import result_path, run_folder
-from marl_agents.config import train_config
+from marl_agents.config import ConfigError, TrainConfig, from_dict, method_differences, train_config
 from marl_agents.evaluate import evaluate_run
 from marl_agents.learner import Precision
 from marl_agents.provenance import cpu_model, git_commit
@@ -84,6 +84,24 @@ def write_result(results_root: Path, result: dict[str, Any]) -> Path:
     return path
 
 
+def refuse_another_method(path: Path, config: TrainConfig) -> None:
+    """Raise ``ConfigError`` if the result in ``path`` was made by another method than ``config`` (another recipe,
+    env keyword or precision; the seed and how the run executed aside): reporting it as done would put a result of
+    settings nobody asked for in their place."""
+    recorded = json.loads(path.read_text())["config"]
+    try:
+        made_by = from_dict(recorded)
+    except (ConfigError, TypeError) as exc:
+        raise ConfigError(
+            f"{path} records a config this code cannot read ({exc}): move it aside to redo the run"
+        ) from exc
+    diff = method_differences(made_by, config)
+    if diff:
+        shown = ", ".join(f"{key} ({made_by.to_dict()[key]!r} there, {config.to_dict()[key]!r} asked)" for key in diff)
+        raise ConfigError(f"{path} is a result of another method, which differs in {shown}: give these overrides "
+                          "their own --results, --runs-root and --keep-root")  # fmt: skip
+
+
 def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_root: Path, results_root: Path,
                    episodes: int | None = None, keep_root: Path | None = None,
                    take_over: bool = False) -> Path:  # fmt: skip
@@ -93,6 +111,7 @@ def run_experiment(experiment: str, seed: int, overrides: dict[str, Any], runs_r
     network = network_for(experiment, overrides)
     path = result_path(results_root, experiment, network, seed)
     if path.is_file():
+        refuse_another_method(path, train_config(experiment, **{**overrides, "seed": seed}))
         print(f"[done] {path}")
         return path
     result = train_and_evaluate(experiment, seed, overrides, runs_root, episodes, keep_root=keep_root,

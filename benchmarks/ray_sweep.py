@@ -30,7 +30,7 @@ from typing import Any
 import ray
 
 from benchmarks.paper_layout import result_path
-from benchmarks.paper_runs import git_commit, network_for, train_and_evaluate, write_result
+from benchmarks.paper_runs import git_commit, network_for, refuse_another_method, train_and_evaluate, write_result
 from marl_agents.config import TrainConfig, train_config
 from marl_agents.trainer import uses_worker_processes
 
@@ -106,6 +106,7 @@ def run_sweep(jobs: Sequence[tuple[str, int]], overrides: dict[str, Any], runs_r
     for experiment, seed in jobs:
         done = result_path(results_root, experiment, network_for(experiment, overrides), seed)
         if done.is_file():
+            refuse_another_method(done, train_config(experiment, **{**overrides, "seed": seed}))
             report.skipped.append((experiment, seed))
             print(f"[done] {done}")
             continue

@@ -50,6 +50,7 @@ from scipy import stats
 
 from benchmarks.paper_layout import refuse_old_layout
 from benchmarks.paper_values import TABLES
+from marl_agents.config import ConfigError, TrainConfig, from_dict, method_differences
 from marl_agents.evaluate import TICK_GRID, mean_curve
 from sim_env.cli import CommandParser, refuse
 
@@ -85,7 +86,30 @@ def load_results(root: Path) -> dict[str, list[dict]]:
             raise ValueError(f"{path} holds a run of {run.get('experiment')} with the {network_of(run)} network, "
                              f"not of {experiment} with {network}")  # fmt: skip
         results[experiment].append(run)
+        _refuse_mixed_methods(path, run, results[experiment])
     return dict(results)
+
+
+def _refuse_mixed_methods(path: Path, run: Mapping, runs: Sequence[Mapping]) -> None:
+    """Raise ValueError if ``run`` (read from ``path``) and an earlier run of its cell (its experiment and network)
+    were made by different methods: pooled, their mean would describe neither (a noisy-radio run among
+    perfect-channel ones, a changed recipe). The seed and how a run executed (``EXECUTION_KEYS``) may differ."""
+    made_by = _config_of(path, run)
+    for other in runs[:-1]:
+        if network_of(other) != network_of(run):
+            continue
+        diff = method_differences(_config_of(path, other), made_by)
+        if diff:
+            raise ValueError(f"{path} (seed {run['seed']}) and seed {other['seed']} of {run['experiment']} with "
+                             f"{network_of(run)} were made by different methods (they differ in {', '.join(diff)}): "
+                             "keep each method's results under a results root of its own")  # fmt: skip
+
+
+def _config_of(path: Path, run: Mapping) -> TrainConfig:
+    try:
+        return from_dict({"experiment": run.get("experiment"), **run["config"]})
+    except (ConfigError, TypeError, KeyError) as exc:
+        raise ValueError(f"{path} holds a run whose config this code cannot read: {exc}") from exc
 
 
 def network_of(run: Mapping) -> str:

@@ -273,6 +273,23 @@ def from_dict(values: Mapping[str, Any]) -> TrainConfig:
     return TrainConfig(**values)
 
 
+# Settings that choose how a run executes, not what it learns: two runs that differ only in these (and the seed)
+# are runs of one method, pooled in a table cell. Everything else (the network, the recipe, the env keywords, the
+# precision of the updates) makes another method.
+EXECUTION_KEYS = frozenset({"torch_threads", "num_workers", "workers_backend", "device", "checkpoint_every", "logger"})
+
+
+def config_differences(a: TrainConfig, b: TrainConfig, ignore: Iterable[str] = ()) -> list[str]:
+    """The config keys (sorted) whose values differ between ``a`` and ``b``, except those in ``ignore``."""
+    left, right, skip = a.to_dict(), b.to_dict(), set(ignore)
+    return sorted(key for key in left if key not in skip and left[key] != right[key])
+
+
+def method_differences(a: TrainConfig, b: TrainConfig) -> list[str]:
+    """The keys that make ``a`` and ``b`` different methods: all but the seed and ``EXECUTION_KEYS``."""
+    return config_differences(a, b, ignore={"seed", *EXECUTION_KEYS})
+
+
 def train_config(experiment: str, **overrides: Any) -> TrainConfig:
     """The paper's settings for ``experiment``, with ``overrides`` on top (any ``TrainConfig`` field).
 

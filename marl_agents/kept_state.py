@@ -41,7 +41,7 @@ import torch
 import zstandard
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
-from marl_agents.config import TrainConfig, from_dict
+from marl_agents.config import TrainConfig, config_differences, from_dict
 from marl_agents.decision_log import DecisionLog, ReplayPlan
 from marl_agents.env_runner import EnvRunner
 from marl_agents.provenance import cpu_model, git_commit, machine_id, numerics_platform
@@ -233,8 +233,8 @@ def load_kept_state(folder: Path, config: TrainConfig | None = None, *, take_ove
         saved = from_dict(kept["config"])
     except Exception as exc:  # any malformed config is the same refusal
         raise CheckpointError(f"{path} holds no valid config: {exc}") from exc
-    if config is not None and saved != config:
-        diff = sorted(k for k, v in config.to_dict().items() if saved.to_dict().get(k) != v)
+    diff = [] if config is None else config_differences(saved, config)
+    if diff:
         raise CheckpointError(f"{path} was kept for another config (differs in {', '.join(diff)})")
     here = git_commit()["commit"]
     if kept["code"]["commit"] != here and not other_commit:

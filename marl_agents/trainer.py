@@ -37,7 +37,7 @@ import torch
 from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
-from marl_agents.config import ConfigError, TrainConfig, from_dict, load_config, save_config
+from marl_agents.config import ConfigError, TrainConfig, config_differences, from_dict, load_config, save_config
 from marl_agents.decision_log import DecisionLog
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
@@ -236,8 +236,8 @@ class Trainer:
             saved = from_dict(payload["config"])
         except (ConfigError, TypeError, AttributeError) as exc:
             raise CheckpointError(f"{run_dir}/checkpoint.pt holds no valid config: {exc}") from exc
-        if saved != config:
-            diff = sorted(k for k, v in config.to_dict().items() if saved.to_dict()[k] != v)
+        diff = config_differences(saved, config)
+        if diff:
             raise CheckpointError(f"{run_dir}/config.yaml differs from its checkpoint in {', '.join(diff)}")
         keep_to = kwargs.get("keep_to")
         if keep_to is not None and "run" in payload:
@@ -581,6 +581,20 @@ def _tuples(value: Any) -> Any:
     return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
 
 
+def _refuse_another_config(run_dir: Path, config: TrainConfig) -> None:
+    """Raise ``CheckpointError`` if the run in ``run_dir`` was started with another config than ``config``: skipping
+    or resuming it would hand back a run of settings nobody asked for (an override such as a noisy radio, lost)."""
+    try:
+        saved = load_config(run_dir / "config.yaml")
+    except ConfigError as exc:
+        raise CheckpointError(f"{run_dir} holds a run without a readable config.yaml: {exc}") from exc
+    diff = config_differences(saved, config)
+    if diff:
+        shown = ", ".join(f"{key} ({saved.to_dict()[key]!r} there, {config.to_dict()[key]!r} asked)" for key in diff)
+        raise CheckpointError(f"{run_dir} holds a run of another config, which differs in {shown}: train this "
+                              "config in another folder (another runs root), or resume that run as it is")  # fmt: skip
+
+
 def train_or_resume(config: TrainConfig, run_dir: Path, progress: bool = True, keep_to: Path | None = None,
                     take_over: bool = False) -> tuple[Path, str]:  # fmt: skip
     """Train ``config`` in ``run_dir``: skip a finished run, resume an interrupted one from its checkpoint or, when
@@ -591,6 +605,8 @@ def train_or_resume(config: TrainConfig, run_dir: Path, progress: bool = True, k
     """
     run_dir = Path(run_dir)
     final = policy_path(run_dir, config.total_steps)
+    if final.is_file() or (run_dir / "checkpoint.pt").is_file():
+        _refuse_another_config(run_dir, config)
     if final.is_file():
         return final, "skipped"
     if (run_dir / "checkpoint.pt").is_file():

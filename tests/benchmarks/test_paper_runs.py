@@ -37,3 +37,31 @@ def test_overrides_after_the_experiment_names_are_read_as_overrides(tmp_path, ca
     err = capsys.readouterr().err
     assert code != 0 and "unknown experiment" not in err
     assert "network" in err and "nonsense" in err and not runs.exists()
+
+
+def test_a_result_or_run_of_another_method_is_refused_not_reported_as_done(tmp_path, capsys):
+    # An override that changes the method (here a radio that drops half the messages) on a folder that holds the
+    # perfect-channel run: neither the finished result nor the run folder may stand in for it.
+    from benchmarks import paper
+
+    results, runs = tmp_path / "results", tmp_path / "runs"
+    args = ["--experiments", "rescue_1-small_empty-base", "--episodes", "1", "--runs-root", str(runs),
+            "--results", str(results), "network=fast", "total_decisions=4", "warmup_decisions=2", "batch_size=2",
+            "buffer_size=8", "env.max_cycles=5"]  # fmt: skip
+    assert paper.main(args) == 0
+    capsys.readouterr()
+    assert paper.main([*args, "torch_threads=1"]) == 0  # how it executes is not the method: done
+    assert "[done]" in capsys.readouterr().out
+    assert paper.main([*args, "env.communication={drop: 0.5}"]) == 2
+    err = capsys.readouterr().err
+    assert "seed_0.json is a result of another method, which differs in env" in err and "'drop': 0.5" in err
+    result = results / "rescue_1-small_empty-base" / "fast" / "seed_0.json"
+    result.unlink()  # the run folder is still there, finished
+    run = runs / "rescue_1-small_empty-base" / "fast" / "seed_0"
+    before = sorted(p.relative_to(run) for p in run.rglob("*"))
+    assert paper.main([*args, "batch_size=4"]) == 2
+    err = capsys.readouterr().err
+    assert "holds a run of another config, which differs in batch_size (2 there, 4 asked)" in err
+    assert sorted(p.relative_to(run) for p in run.rglob("*")) == before and not result.exists()
+    assert paper.main(args) == 0  # its own config: skipped in the folder, evaluated again
+    assert result.is_file()

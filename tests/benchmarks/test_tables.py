@@ -13,12 +13,13 @@ import pytest
 from benchmarks import tables
 
 
-def _run(experiment: str, seed: int, ticks: list[int], objects: list[int], network: str = "fast") -> dict:
+def _run(experiment: str, seed: int, ticks: list[int], objects: list[int], network: str = "fast",
+         **config) -> dict:  # fmt: skip
     episode = {"seed": 0, "ticks": ticks, "objects": objects, "robot_collisions": [0] * len(ticks)}
     return {
         "experiment": experiment,
         "seed": seed,
-        "config": {"network": network},
+        "config": {"network": network, "seed": seed, **config},
         "evaluation": {"episodes": [episode]},
     }
 
@@ -290,3 +291,24 @@ def test_paper_suite_rebuilds_a_run_from_its_kept_state_and_removes_it_when_the_
     result = json.loads((tmp_path / "results" / experiment / network / "seed_0.json").read_text())
     assert result["train"]["action"] == "rebuilt" and result["config"]["network"] == network
     assert not keep.exists() or not any(keep.iterdir()), "the kept folder outlived its result"
+
+
+def test_runs_of_different_methods_are_never_pooled_in_one_cell(tmp_path):
+    ours = "rescue_4-small_empty-ours"
+    # How a run executed (threads, workers) and the seed may differ: one method.
+    same = _write(tmp_path / "same", [_run(ours, 0, [0, 1000], [0, 10], torch_threads=1),
+                                      _run(ours, 1, [0, 1000], [0, 9], torch_threads=2, num_workers=2)])  # fmt: skip
+    assert len(tables.load_results(same)[ours]) == 2
+    # A noisy radio, or another recipe, among them: refused by name, not averaged into the cell.
+    noisy = _write(tmp_path / "noisy", [_run(ours, 0, [0, 1000], [0, 10]),
+                                        _run(ours, 1, [0, 1000], [0, 4], env={"communication": {"drop": 0.5}})])  # fmt: skip
+    with pytest.raises(ValueError, match=r"seed_1.json \(seed 1\) and seed 0 .* differ in env\)"):
+        tables.load_results(noisy)
+    recipe = _write(tmp_path / "recipe", [_run(ours, 0, [0, 1000], [0, 10]),
+                                          _run(ours, 1, [0, 1000], [0, 9], buffer_size=50_000, lr=0.001)])  # fmt: skip
+    with pytest.raises(ValueError, match=r"differ in buffer_size, lr\)"):
+        tables.load_results(recipe)
+    # Another network is another row, as before.
+    networks = _write(tmp_path / "networks", [_run(ours, 0, [0, 1000], [0, 10]),
+                                              _run(ours, 1, [0, 1000], [0, 9], network="smooth_ego", lr=0.001)])  # fmt: skip
+    assert len(tables.load_results(networks)[ours]) == 2

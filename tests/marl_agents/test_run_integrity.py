@@ -244,3 +244,17 @@ def test_a_fresh_start_in_a_folder_left_before_its_first_checkpoint_logs_from_th
         trainer.train()
         trainer.close()
     assert _episode_rows(left) == _episode_rows(clean) and _episode_rows(clean)
+
+
+def test_resuming_a_run_with_another_config_is_refused_before_anything_runs(finished_run, tmp_path):
+    from marl_agents.trainer import train_or_resume
+
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    with pytest.raises(CheckpointError, match=r"another config, which differs in lr \(0.01 there, 0.001 asked\)"):
+        train_or_resume(_tiny(lr=0.001), run, progress=False)  # finished: not skipped as if it were this config
+    shutil.rmtree(run / "policies")  # now an interrupted run with its checkpoint
+    before = {p.name: p.stat().st_mtime_ns for p in run.iterdir()}
+    with pytest.raises(CheckpointError, match=r"differs in env \(.*\), seed \(0 there, 3 asked\)"):
+        train_or_resume(_tiny(seed=3, env={"max_cycles": 9}), run, progress=False)
+    assert {p.name: p.stat().st_mtime_ns for p in run.iterdir()} == before
