@@ -9,10 +9,12 @@ the run's own (a run trained under a noisy channel keeps its latency, rebroadcas
 and ``range``, and the ``--radio`` fields on top; ``inf`` is no range limit.
 
 Runs of the same experiment trained under the same radio are one method (their seeds pooled, mean +- population
-std over runs). The cutoff of an experiment follows the paper's rule with the grid's points as the methods: the
-earliest tick at which the fastest of them has essentially finished (its mean curve first exceeds its final value
-minus 0.5); ``--cutoff TICKS`` fixes it. A predicted-intention run acts on its own predicted map, so the radio
-reaches it only through its history map, if it has one: it is the no-communication line of the figure.
+std over runs). The cutoff of a team and layout follows the paper's rule with every method's grid points as the
+methods: the earliest tick at which the fastest of them has essentially finished (its mean curve first exceeds its
+final value minus 0.5); ``--cutoff TICKS`` fixes it. A predicted-intention run acts on its own predicted map, so the
+radio reaches it only through its history map, if it has one. A run whose observations hold no intention input at
+all (the paper's ``base`` variant) cannot hear the radio: it is evaluated once, and is the figure's flat reference
+line (one table row, "any" radio).
 
 Writes ``communication.json`` (every point of every run: the radio, the summary, the objects at the cutoff, the
 messages received and lost, the episodes), ``communication.md`` (the table) and ``communication.png`` (objects at the
@@ -36,9 +38,11 @@ from benchmarks.tables import experiment_curve, finish_index, values_at
 from marl_agents.checkpoint import CheckpointError
 from marl_agents.config import ConfigError, TrainConfig
 from marl_agents.evaluate import TICK_GRID, load_policy, run_episodes, summarize
+from sim_env import env_config
 from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import SimEnvError
 from sim_env.intention.communication import make_communication
+from sim_env.observation.observer import intention_inputs
 
 DEFAULT_OUTPUT = Path("benchmarks/results/communication")
 DEFAULT_DROPS = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -54,6 +58,17 @@ def point_radio(config: TrainConfig, drop: float, range_m: float, extra: Mapping
     return make_communication(fields).to_dict()  # validated: a bad --radio field is named here
 
 
+def hears_the_radio(config: TrainConfig) -> bool:
+    """Whether a run's observations hold any intention input (an intention map, its baseline channels, a history
+    map), the only way a broadcast reaches a policy."""
+    return bool(intention_inputs(env_config(config.experiment, **config.env)).names())
+
+
+def team_layout(experiment: str) -> str:
+    """``lifting_4-small_empty`` of ``lifting_4-small_empty-ours``: what the paper's cutoff is shared over."""
+    return experiment.rsplit("-", 1)[0]
+
+
 def method_label(config: TrainConfig) -> str:
     """The experiment, and the radio it was trained under when that was not the paper's perfect channel."""
     trained = make_communication(config.env.get("communication"))
@@ -67,12 +82,20 @@ def method_label(config: TrainConfig) -> str:
 def evaluate_grid(run_dirs: Sequence[Path], drops: Sequence[float], ranges: Sequence[float],
                   extra: Mapping[str, Any], episodes: int | None, seed: int = 0,
                   progress: bool = True) -> list[dict[str, Any]]:  # fmt: skip
-    """Every run under every (drop, range): one record per run and point, with its test episodes."""
+    """Every run under every (drop, range): one record per run and point, with its test episodes. A run that cannot
+    hear the radio (``hears_the_radio``) is evaluated once, under its own config: one record, drop and range None."""
     points = []
     for run_dir in run_dirs:
         config, policy, path = load_policy(Path(run_dir))
         label = method_label(config)
         n = episodes if episodes is not None else config.eval_episodes
+        if not hears_the_radio(config):
+            records = run_episodes(config, policy, n, seed, progress=progress)
+            points.append({"run": str(run_dir), "policy": str(path), "experiment": config.experiment,
+                           "method": label, "hears_radio": False, "drop": None, "range": None, "radio": None,
+                           "messages_received": 0, "messages_lost": 0, "summary": summarize(records),
+                           "episodes": records})  # fmt: skip
+            continue
         for drop in drops:
             for range_m in ranges:
                 radio = point_radio(config, drop, range_m, extra)
@@ -81,7 +104,8 @@ def evaluate_grid(run_dirs: Sequence[Path], drops: Sequence[float], ranges: Sequ
                 received = sum(r.get("messages_received", 0) for r in records)
                 lost = sum(r.get("messages_lost", 0) for r in records)
                 points.append({"run": str(run_dir), "policy": str(path), "experiment": config.experiment,
-                               "method": label, "drop": float(drop), "range": float(range_m), "radio": radio,
+                               "method": label, "hears_radio": True, "drop": float(drop), "range": float(range_m),
+                               "radio": radio,
                                "messages_received": received, "messages_lost": lost,
                                "summary": summarize(records), "episodes": records})  # fmt: skip
     return points
@@ -92,36 +116,43 @@ def _as_runs(points: Sequence[Mapping]) -> list[dict]:
     return [{"evaluation": {"episodes": p["episodes"]}} for p in points]
 
 
-def grid_cells(points: Sequence[Mapping]) -> dict[tuple[str, float, float], list[Mapping]]:
-    """(method, drop, range) -> that cell's points (one per run)."""
-    cells: dict[tuple[str, float, float], list[Mapping]] = defaultdict(list)
+def grid_cells(points: Sequence[Mapping]) -> dict[tuple[str, float | None, float | None], list[Mapping]]:
+    """(method, drop, range) -> that cell's points (one per run; drop and range None for a run deaf to the radio)."""
+    cells: dict[tuple[str, float | None, float | None], list[Mapping]] = defaultdict(list)
     for p in points:
         cells[(p["method"], p["drop"], p["range"])].append(p)
     return dict(cells)
 
 
 def cutoffs(points: Sequence[Mapping], fixed: int | None = None) -> dict[str, int]:
-    """Per experiment: the cutoff in ticks (the paper's rule over the grid's cells, or ``fixed``)."""
+    """Per team and layout (``team_layout``): the cutoff in ticks (the paper's rule over the cells of every method
+    there, or ``fixed``)."""
     out: dict[str, int] = {}
     for cell in grid_cells(points).values():
-        experiment = cell[0]["experiment"]
+        key = team_layout(cell[0]["experiment"])
         ticks = fixed if fixed is not None else finish_index(experiment_curve(_as_runs(cell))) * TICK_GRID
-        out[experiment] = min(ticks, out.get(experiment, ticks))
+        out[key] = min(ticks, out.get(key, ticks))
     return out
 
 
 def add_cutoff_values(points: list[dict], cut: Mapping[str, int]) -> None:
-    """In place: each point's objects at its experiment's cutoff (its episodes' mean curve there, edge-padded)."""
+    """In place: each point's objects at its team and layout's cutoff (its episodes' mean curve there,
+    edge-padded)."""
     for p in points:
-        p["cutoff_ticks"] = cut[p["experiment"]]
-        p["objects_at_cutoff"] = float(values_at(_as_runs([p]), cut[p["experiment"]] // TICK_GRID)[0])
+        ticks = cut[team_layout(p["experiment"])]
+        p["cutoff_ticks"] = ticks
+        p["objects_at_cutoff"] = float(values_at(_as_runs([p]), ticks // TICK_GRID)[0])
 
 
 def table_rows(points: Sequence[Mapping]) -> list[dict[str, Any]]:
     """One row per (method, drop, range): objects at the cutoff over runs, and the share of messages delivered."""
     rows = []
-    for (method, drop, range_m), cell in sorted(grid_cells(points).items(), key=lambda kv: (kv[0][0], kv[0][1],
-                                                                                          -kv[0][2])):  # fmt: skip
+
+    def order(item: tuple) -> tuple:  # by method, drop, then the longest range first; a deaf method's one row
+        method, drop, range_m = item[0]
+        return (method, -1.0 if drop is None else drop, 0.0 if range_m is None else -range_m)
+
+    for (method, drop, range_m), cell in sorted(grid_cells(points).items(), key=order):
         values = np.array([p["objects_at_cutoff"] for p in cell])
         received = sum(p["messages_received"] for p in cell)
         sent = received + sum(p["messages_lost"] for p in cell)
@@ -131,8 +162,14 @@ def table_rows(points: Sequence[Mapping]) -> list[dict[str, Any]]:
     return rows
 
 
-def _range_text(range_m: float) -> str:
+def _range_text(range_m: float | None) -> str:
+    if range_m is None:
+        return "any"
     return "unlimited" if math.isinf(range_m) else f"{range_m:g} m"
+
+
+def _drop_text(drop: float | None) -> str:
+    return "any" if drop is None else f"{drop:g}"
 
 
 def markdown(rows: Sequence[Mapping]) -> str:
@@ -140,22 +177,35 @@ def markdown(rows: Sequence[Mapping]) -> str:
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
         delivered = "-" if r["delivered"] is None else f"{100 * r['delivered']:.1f} %"
-        lines.append(f"| {r['method']} | {r['drop']:g} | {_range_text(r['range'])} | {r['cutoff_ticks']} | "
+        lines.append(f"| {r['method']} | {_drop_text(r['drop'])} | {_range_text(r['range'])} | {r['cutoff_ticks']} | "
                      f"{r['objects_mean']:.2f} +- {r['objects_std']:.2f} | {r['runs']} | {delivered} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 
 def plot(rows: Sequence[Mapping], path: Path) -> None:
     """Objects at the cutoff against the drop rate (a line per method and range) and against the range (a line per
-    method and drop rate; the unlimited range on the right)."""
+    method and drop rate; the unlimited range on the right). A method deaf to the radio is a flat dashed line with
+    its std as a band."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    deaf = [r for r in rows if r["drop"] is None]
+    rows = [r for r in rows if r["drop"] is not None]
     ranges = sorted({r["range"] for r in rows}, reverse=True)
     position = {value: k for k, value in enumerate(sorted(ranges))}  # the ranges evenly spaced, unlimited last
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    drops = sorted({r["drop"] for r in rows}) or [0.0, 1.0]
+    spans = ((left, (min(drops), max(drops))), (right, (0, max(len(position) - 1, 1))))
+    for k, r in enumerate(deaf):
+        colour = f"C{(k + 5) % 10}"
+        for ax, (lo, hi) in spans:
+            mean, std = r["objects_mean"], r["objects_std"]
+            ax.plot(
+                [lo, hi], [mean, mean], ls="--", color=colour, label=f"{r['method']} (no intention input: any radio)"
+            )
+            ax.fill_between([lo, hi], mean - std, mean + std, color=colour, alpha=0.15, lw=0)
     lines: dict[tuple[str, str, float], list[Mapping]] = defaultdict(list)
     for r in rows:
         lines[(r["method"], "range", r["range"])].append(r)

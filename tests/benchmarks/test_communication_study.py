@@ -24,18 +24,21 @@ def test_training_under_a_noisy_channel_is_one_override_away():
         train_config(EXPERIMENT, **parse_overrides(["env.communication={drp: 0.3}"]))
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("study") / "run"
-    overrides = parse_overrides([TRAINED_RADIO, "env.max_cycles=8", "env.partial_observations=false"])
-    config = train_config(EXPERIMENT, network="fast", total_decisions=12, warmup_decisions=4, batch_size=4,
-                          buffer_size=16, checkpoint_every=8, **overrides)  # fmt: skip
+def _tiny_run(run_dir, experiment, *overrides):
+    values = parse_overrides([*overrides, "env.max_cycles=8", "env.partial_observations=false"])
+    config = train_config(experiment, network="fast", total_decisions=12, warmup_decisions=4, batch_size=4,
+                          buffer_size=16, checkpoint_every=8, **values)  # fmt: skip
     trainer = Trainer(config, run_dir, progress=False, tracker=False)
     try:
         trainer.train()
     finally:
         trainer.close()
     return run_dir
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return _tiny_run(tmp_path_factory.mktemp("study") / "run", EXPERIMENT, TRAINED_RADIO)
 
 
 def test_the_study_evaluates_a_run_over_the_grid_and_writes_json_table_and_figure(run, tmp_path):
@@ -51,7 +54,7 @@ def test_the_study_evaluates_a_run_over_the_grid_and_writes_json_table_and_figur
         assert p["radio"]["latency"] == 12 and p["radio"]["rebroadcast_period"] == 100
         assert p["radio"]["drop"] == drop and p["radio"]["range"] == range_m
         assert p["method"] == f"{EXPERIMENT} (trained: drop=0.5, latency=12)"
-        assert p["objects_at_cutoff"] >= 0 and p["cutoff_ticks"] == result["cutoffs"][EXPERIMENT]
+        assert p["objects_at_cutoff"] >= 0 and p["cutoff_ticks"] == result["cutoffs"]["rescue_4-small_empty"]
     assert points[(1.0, None)]["messages_received"] == 0 and points[(1.0, None)]["messages_lost"] > 0
     assert points[(0.0, None)]["messages_lost"] == 0 and points[(0.0, None)]["messages_received"] > 0
     table = (out / "communication.md").read_text()
@@ -64,3 +67,26 @@ def test_the_study_refuses_bad_radio_fields(run, tmp_path, capsys):
     assert "unknown communication key 'latncy'" in capsys.readouterr().err
     assert communication.main([str(run), "--radio", "{drop: 0.2}", "--output", str(tmp_path)]) == 2
     assert "use --drops" in capsys.readouterr().err
+
+
+def test_a_run_that_cannot_hear_the_radio_is_evaluated_once_as_the_reference_line(run, tmp_path):
+    base = _tiny_run(tmp_path / "base", "rescue_4-small_empty-base")
+    assert communication.hears_the_radio(train_config(EXPERIMENT)) and communication.hears_the_radio(
+        train_config("lifting_4-small_empty-history")
+    )
+    assert not communication.hears_the_radio(train_config("rescue_4-small_empty-base"))
+    out = tmp_path / "study"
+    argv = [str(run), str(base), "--drops", "0", "1", "--ranges", "inf", "0.5", "--episodes", "1",
+            "--output", str(out), "--no-progress"]  # fmt: skip
+    assert communication.main(argv) == 0
+    result = json.loads((out / "communication.json").read_text())
+    deaf = [p for p in result["points"] if p["experiment"] == "rescue_4-small_empty-base"]
+    assert len(deaf) == 1 and len(result["points"]) == 5  # ours at 4 points, base once
+    assert deaf[0]["hears_radio"] is False and deaf[0]["drop"] is None and deaf[0]["radio"] is None
+    assert all(p["hears_radio"] for p in result["points"] if p is not deaf[0])
+    # One cutoff per team and layout, over both methods (the paper's rule).
+    assert list(result["cutoffs"]) == ["rescue_4-small_empty"]
+    assert {p["cutoff_ticks"] for p in result["points"]} == {result["cutoffs"]["rescue_4-small_empty"]}
+    table = (out / "communication.md").read_text()
+    assert table.count("| rescue_4-small_empty-base | any | any |") == 1
+    assert (out / "communication.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
