@@ -4,10 +4,15 @@
 # re-simulating the logged decisions). Table II is complete; this is Table I's first rows with the smooth_ego network
 # (the one CPU network whose lifting teams learn to deliver: docs/reproduction.md's probes), the paper's SGD recipe.
 # Two lanes run side by side, one process each with one PyTorch thread, one per core:
-#   lane 1: lifting_4-small_empty-ours, then pushing_4-small_empty-ours;
-#   lane 2: lifting_4-small_empty-base, then pushing_4-small_empty-base;
+#   lane 1: lifting_4-small_empty-ours seed 0, the communication study's rescue_4-small_empty-ours runs (seeds 0
+#           to 2 over the paper's perfect channel and over a radio that drops half the messages), lifting ours
+#           seeds 1 and 2, lifting ours over that lossy radio, then pushing_4-small_empty-ours;
+#   lane 2: lifting_4-small_empty-base seed 0, the study's rescue_4-small_empty-base runs (seeds 0 to 2: the line a
+#           team without communication sets), lifting base seeds 1 and 2, then pushing_4-small_empty-base;
 # seed-major (seeds 0..2 of both first), so every method advances together. The lanes never share an experiment, so
-# never a run folder.
+# never a run folder. The study's runs (docs/communication.md) keep roots of their own (RUNS_ROOT/radio/<radio>,
+# benchmarks/runs/radio/<radio>, benchmarks/results/communication/trained/<radio>): the suite refuses a result of
+# another method in place of the one asked for, and the tables never pool them with the paper's.
 #
 #     bash benchmarks/campaign.sh start [--take-over]   # run (or resume) both lanes in the background
 #     bash benchmarks/campaign.sh pause                 # stop them cleanly: each run checkpoints, keeps, releases
@@ -28,6 +33,7 @@ repo="$(pwd)"
 runs_root="${RUNS_ROOT:-$HOME/sim-runs/paper}"
 keep_root="$repo/benchmarks/runs"
 results="$repo/benchmarks/results/paper"
+radio_results="$repo/benchmarks/results/communication/trained"
 take_over=()
 state_dir="$HOME/sim-runs"
 network=smooth_ego
@@ -41,16 +47,31 @@ run() {  # run NETWORK EXPERIMENT... --seeds N
   python -m marl_agents.numerics python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 \
       numerics=portable --runs-root "$runs_root" --results "$results" --keep-root "$keep_root" "${take_over[@]}"
 }
+radio_run() {  # radio_run RADIO_NAME NETWORK EXPERIMENT --seeds N [env.communication=...]
+  local name="$1" net="$2"
+  shift 2
+  python -m marl_agents.numerics python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 \
+      numerics=portable --runs-root "$runs_root/radio/$name" --results "$radio_results/$name" \
+      --keep-root "$keep_root/radio/$name" "${take_over[@]}"
+}
+lossy='env.communication={drop: 0.5}'
 lane_1() {
-  for s in $(seq 1 "$seeds"); do
+  run "$network" lifting_4-small_empty-ours --seeds 1
+  # Rescue trains the fast network (Table II's); three seeds a radio, all of one commit and portable numerics.
+  radio_run perfect fast rescue_4-small_empty-ours --seeds "$seeds"
+  radio_run drop0.5 fast rescue_4-small_empty-ours --seeds "$seeds" "$lossy"
+  for s in $(seq 2 "$seeds"); do
     run "$network" lifting_4-small_empty-ours --seeds "$s"
   done
+  radio_run drop0.5 "$network" lifting_4-small_empty-ours --seeds 1 "$lossy"
   for s in $(seq 1 "$seeds"); do
     run "$network" pushing_4-small_empty-ours --seeds "$s"
   done
 }
 lane_2() {
-  for s in $(seq 1 "$seeds"); do
+  run "$network" lifting_4-small_empty-base --seeds 1
+  radio_run perfect fast rescue_4-small_empty-base --seeds "$seeds"
+  for s in $(seq 2 "$seeds"); do
     run "$network" lifting_4-small_empty-base --seeds "$s"
   done
   for s in $(seq 1 "$seeds"); do
@@ -65,7 +86,8 @@ from pathlib import Path
 
 import torch
 
-for path in sorted(Path(sys.argv[1]).glob("*/*/seed_*/kept_state.pt")):
+root = Path(sys.argv[1])  # the paper's runs and the radio study's; not the probes (benchmarks/runs/probes)
+for path in sorted([*root.glob("*/*/seed_*/kept_state.pt"), *root.glob("radio/*/*/*/seed_*/kept_state.pt")]):
     print(torch.load(path, map_location="cpu", weights_only=True)["code"]["commit"])
 EOF
 }
@@ -121,8 +143,8 @@ case "${1:-}" in
       if [ -f "$pid_file" ] && kill -0 "$(cat "$pid_file")" 2> /dev/null; then echo "lane $lane: running"; else
         echo "lane $lane: not running"; fi
     done
-    for claim in "$keep_root"/*/*/seed_*/claim.json; do
-      [ -f "$claim" ] && echo "${claim#"$keep_root"/}: $(tr -d '\n' < "$claim")"
+    find "$keep_root" -path '*/seed_*/claim.json' -not -path "$keep_root/probes/*" | sort | while read -r claim; do
+      echo "${claim#"$keep_root"/}: $(tr -d '\n' < "$claim")"
     done
     ;;
   *)

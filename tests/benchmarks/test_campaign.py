@@ -53,6 +53,21 @@ def test_every_lane_run_keeps_its_state_in_the_repository():
     assert '--keep-root "$keep_root"' in run_function and 'keep_root="$repo/benchmarks/runs"' in SCRIPT.read_text()
 
 
+def test_the_radio_study_runs_keep_roots_of_their_own():
+    # Over another radio a run is another method: it must never share the paper runs' folders, results or kept
+    # states (the suite would refuse the other's result; the tables would never pool them).
+    text = SCRIPT.read_text()
+    radio_function = re.search(r"^radio_run\(\) \{[^\n]*\n(.*?)^\}", text, re.M | re.S).group(1)
+    for root in ('--runs-root "$runs_root/radio/$name"', '--results "$radio_results/$name"',
+                 '--keep-root "$keep_root/radio/$name"'):  # fmt: skip
+        assert root in radio_function
+    calls = re.findall(r"^\s*radio_run (\S+) (\S+) (\S+) .*$", text, re.M)
+    assert calls and {experiment for *_, experiment in calls} <= set(experiment_names())
+    for name, _, _ in calls:
+        line = next(c for c in re.findall(r"^\s*radio_run .*$", text, re.M) if c.split()[1] == name)
+        assert (name == "perfect") == ("$lossy" not in line), line  # the folder's name says the radio
+
+
 # Folders whose files are meant to be committed: the kept states the campaign (and --keep-root) writes, and the runs
 # a committed study came from. A .gitignore pattern such as "runs/" once hid both, and `git add` then skipped them.
 COMMITTED = (

@@ -300,8 +300,8 @@ def test_runs_of_different_methods_are_never_pooled_in_one_cell(tmp_path):
                                       _run(ours, 1, [0, 1000], [0, 9], torch_threads=2, num_workers=2)])  # fmt: skip
     assert len(tables.load_results(same)[ours]) == 2
     # A noisy radio, or another recipe, among them: refused by name, not averaged into the cell.
-    noisy = _write(tmp_path / "noisy", [_run(ours, 0, [0, 1000], [0, 10]),
-                                        _run(ours, 1, [0, 1000], [0, 4], env={"communication": {"drop": 0.5}})])  # fmt: skip
+    lossy = {"communication": {"drop": 0.5}}
+    noisy = _write(tmp_path / "noisy", [_run(ours, 0, [0, 1000], [0, 10]), _run(ours, 1, [0, 1000], [0, 4], env=lossy)])
     with pytest.raises(ValueError, match=r"seed_1.json \(seed 1\) and seed 0 .* differ in env\)"):
         tables.load_results(noisy)
     recipe = _write(tmp_path / "recipe", [_run(ours, 0, [0, 1000], [0, 10]),
@@ -309,6 +309,6 @@ def test_runs_of_different_methods_are_never_pooled_in_one_cell(tmp_path):
     with pytest.raises(ValueError, match=r"differ in buffer_size, lr\)"):
         tables.load_results(recipe)
     # Another network is another row, as before.
-    networks = _write(tmp_path / "networks", [_run(ours, 0, [0, 1000], [0, 10]),
-                                              _run(ours, 1, [0, 1000], [0, 9], network="smooth_ego", lr=0.001)])  # fmt: skip
+    other = _run(ours, 1, [0, 1000], [0, 9], network="smooth_ego", lr=0.001)
+    networks = _write(tmp_path / "networks", [_run(ours, 0, [0, 1000], [0, 10]), other])
     assert len(tables.load_results(networks)[ours]) == 2
