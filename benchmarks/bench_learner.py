@@ -42,6 +42,7 @@ from benchmarks.bench_env import machine_info
 from marl_agents.config import train_config
 from marl_agents.learner import TypeLearner
 from marl_agents.memory import trim_heap
+from marl_agents.networks import build_network
 from marl_agents.replay import add_transitions, make_replay_buffer
 from marl_agents.trainer import Trainer, learner_threads
 from marl_agents.transitions import MacroTransition
@@ -66,10 +67,12 @@ def _rss_bytes() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def updates_per_second(network: str, device: torch.device, updates: int, **overrides: Any) -> float:
-    """Full double-DQN updates per second at batch 32 on a 5-channel, 2-action-channel learner."""
+def updates_per_second(network: str, device: torch.device, updates: int, threads: int = CORES,
+                       **overrides: Any) -> float:  # fmt: skip
+    """Full double-DQN updates per second at batch 32 on a 5-channel, 2-action-channel learner, on ``threads``
+    PyTorch threads."""
     cfg = train_config("lifting_4-small_divider-ours", network=network, buffer_size=64, **overrides)
-    torch.set_num_threads(CORES)
+    torch.set_num_threads(threads)
     learner = TypeLearner("lifting", 5, 2, cfg, device)
     rng = np.random.default_rng(0)
     transitions = [
@@ -87,6 +90,23 @@ def updates_per_second(network: str, device: torch.device, updates: int, **overr
     if device.type == "cuda":
         torch.cuda.synchronize()
     return updates / (time.perf_counter() - start)
+
+
+def update_gflop(network: str, in_channels: int = 5, action_channels: int = 2, batch: int = 32) -> float:
+    """The arithmetic of one batch-``batch`` double-DQN update of ``network`` in GFLOP (a multiply-add counts 2):
+    its three passes, one forward with its backward on the states and two forwards on the next states (the online
+    network's argmax and the target's value), counted by ``torch.utils.flop_counter`` (convolutions and matrix
+    products; the elementwise work is not counted)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    net = build_network(network, in_channels, action_channels)
+    x = torch.rand(batch, in_channels, 96, 96)
+    with FlopCounterMode(display=False) as counter:
+        net(x).sum().backward()
+        with torch.no_grad():
+            net(x)
+            net(x)
+    return counter.get_total_flops() / 1e9
 
 
 def real_transitions(experiment: str, count: int, seed: int = 0) -> list[MacroTransition]:
