@@ -54,23 +54,48 @@ radio_run() {  # radio_run RADIO_NAME NETWORK EXPERIMENT --seeds N [env.communic
       numerics=portable --runs-root "$runs_root/radio/$name" --results "$radio_results/$name" \
       --keep-root "$keep_root/radio/$name" "${take_over[@]}"
 }
+keep_policies() {  # keep_policies RUNS RESULTS DEST: each finished run's (its result in RESULTS) config, episode log
+  # and final policy, copied from its run folder under RUNS to DEST/<experiment>/<network>/seed_<s>/, in this clone:
+  # the communication study evaluates them, and the run folders stay on this machine.
+  local runs="$1" results="$2" dest="$3" result rel run to
+  for result in "$results"/*/*/seed_*.json; do
+    [ -f "$result" ] || continue
+    rel="${result#"$results"/}"
+    run="$runs/${rel%.json}"
+    to="$dest/${rel%.json}"
+    if [ -d "$to" ] || ! compgen -G "$run/policies/policy_*.pt" > /dev/null; then continue; fi
+    mkdir -p "$to/policies"
+    cp "$run/config.yaml" "$run/episodes.csv" "$to/"
+    cp "$(find "$run/policies" -name 'policy_*.pt' | sort | tail -n 1)" "$to/policies/"
+  done
+}
+study_runs="$repo/benchmarks/results/communication/runs"
+keep_radio_policies() {  # keep_radio_policies RADIO_NAME
+  keep_policies "$runs_root/radio/$1" "$radio_results/$1" "$study_runs/trained/$1"
+}
 lossy='env.communication={drop: 0.5}'
 lane_1() {
   run "$network" lifting_4-small_empty-ours --seeds 1
+  keep_policies "$runs_root" "$results" "$study_runs/paper"  # the full-budget lifting policy, for the study
   # Rescue trains the fast network (Table II's); three seeds a radio, all of one commit and portable numerics.
   radio_run perfect fast rescue_4-small_empty-ours --seeds "$seeds"
+  keep_radio_policies perfect
   radio_run drop0.5 fast rescue_4-small_empty-ours --seeds "$seeds" "$lossy"
+  keep_radio_policies drop0.5
   for s in $(seq 2 "$seeds"); do
     run "$network" lifting_4-small_empty-ours --seeds "$s"
   done
   radio_run drop0.5 "$network" lifting_4-small_empty-ours --seeds 1 "$lossy"
+  keep_radio_policies drop0.5
   for s in $(seq 1 "$seeds"); do
     run "$network" pushing_4-small_empty-ours --seeds "$s"
   done
 }
 lane_2() {
   run "$network" lifting_4-small_empty-base --seeds 1
+  keep_policies "$runs_root" "$results" "$study_runs/paper"  # the lifting base line of the study
   radio_run perfect fast rescue_4-small_empty-base --seeds "$seeds"
+  keep_radio_policies perfect
   for s in $(seq 2 "$seeds"); do
     run "$network" lifting_4-small_empty-base --seeds "$s"
   done

@@ -75,6 +75,10 @@ COMMITTED = (
     "benchmarks/runs/probes/smooth_adam/lifting_4-small_empty-ours/smooth/seed_0/kept_state.pt",
     "benchmarks/results/paper/lifting_4-small_empty-ours/smooth/seed_0.json",
     "benchmarks/results/communication/runs/rescue_4-small_empty-ours-perfect/policies/policy_00015375.pt",
+    "benchmarks/runs/radio/drop0.5/rescue_4-small_empty-ours/fast/seed_0/kept_state.pt",
+    "benchmarks/results/communication/trained/drop0.5/rescue_4-small_empty-ours/fast/seed_0.json",
+    "benchmarks/results/communication/runs/trained/drop0.5/rescue_4-small_empty-ours/fast/seed_0/episodes.csv",
+    "benchmarks/results/communication/runs/paper/lifting_4-small_empty-ours/smooth_ego/seed_0/policies/x.pt",
 )
 
 
@@ -92,3 +96,27 @@ def test_kept_states_and_committed_runs_are_not_ignored_by_git():
 def test_campaign_without_a_command_prints_its_usage_and_fails():
     done = subprocess.run(["bash", str(SCRIPT)], capture_output=True, text=True, check=False)
     assert done.returncode == 2 and "usage: bash benchmarks/campaign.sh start" in done.stderr
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_finished_runs_policies_are_kept_in_the_clone_for_the_study(tmp_path):
+    # A finished run's result lands in the clone, its run folder stays on the machine: keep_policies copies what
+    # the communication study evaluates (config, episode log, the final policy), once, and skips runs it cannot see.
+    function = re.search(r"^keep_policies\(\) \{.*?^\}", SCRIPT.read_text(), re.M | re.S).group(0)
+    runs, results, dest = tmp_path / "runs", tmp_path / "results", tmp_path / "dest"
+    run = runs / "lifting_4-small_empty-ours" / "smooth_ego" / "seed_0"
+    (run / "policies").mkdir(parents=True)
+    for name in ("config.yaml", "episodes.csv", "checkpoint.pt"):
+        (run / name).write_text(name)
+    for step in (1000, 164000, 99000):
+        (run / "policies" / f"policy_{step:08d}.pt").write_text(str(step))
+    for experiment, seed in (("lifting_4-small_empty-ours", 0), ("rescue_4-small_empty-ours", 3)):
+        (results / experiment / "smooth_ego").mkdir(parents=True, exist_ok=True)
+        (results / experiment / "smooth_ego" / f"seed_{seed}.json").write_text("{}")
+    command = f'{function}\nkeep_policies "$1" "$2" "$3"'
+    for _ in range(2):  # the second call finds the copy and leaves it
+        subprocess.run(["bash", "-c", command, "bash", str(runs), str(results), str(dest)], check=True)
+    kept = dest / "lifting_4-small_empty-ours" / "smooth_ego" / "seed_0"
+    assert sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()) == [
+        "config.yaml", "episodes.csv", "policies/policy_00164000.pt"]  # fmt: skip
+    assert not (dest / "rescue_4-small_empty-ours").exists()  # its run folder is not on this machine
