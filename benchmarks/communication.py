@@ -2,6 +2,7 @@
 
     python -m benchmarks.communication RUN [RUN ...] [--drops 0 0.25 0.5 0.75 1] [--ranges inf 2 1 0.5]
         [--radio '{latency: 24}'] [--episodes 20] [--cutoff TICKS] [--output benchmarks/results/communication]
+    python -m benchmarks.communication --redraw STUDY/communication.json   # the table and figure again, no episodes
 
 Every run folder (``marl-train``'s) is evaluated with the paper's protocol (``marl_agents.evaluate``: seeded test
 episodes, epsilon 0.01) once per point of the grid drops x ranges. The radio of a point (docs/communication.md) is
@@ -197,7 +198,7 @@ def plot(rows: Sequence[Mapping], path: Path) -> None:
     position = {value: k for k, value in enumerate(sorted(ranges))}  # the ranges evenly spaced, unlimited last
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     drops = sorted({r["drop"] for r in rows}) or [0.0, 1.0]
-    spans = ((left, (min(drops), max(drops))), (right, (0, max(len(position) - 1, 1))))
+    spans = ((left, (min(drops), max(drops))), (right, (-0.25, len(position) - 0.75)))  # across every range
     for k, r in enumerate(deaf):
         colour = f"C{(k + 5) % 10}"
         for ax, (lo, hi) in spans:
@@ -249,6 +250,24 @@ def run_study(run_dirs: Sequence[Path], drops: Sequence[float], ranges: Sequence
     return result
 
 
+def rows_from_json(result: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """A written study's table rows, with the unlimited range (None in JSON) back as infinity; a row without a drop
+    is a method deaf to the radio, whose range stays None."""
+    return [{**r, "range": math.inf if r["range"] is None and r["drop"] is not None else r["range"]}
+            for r in result["rows"]]  # fmt: skip
+
+
+def redraw(path: Path) -> list[dict[str, Any]]:
+    """Write ``communication.md`` and ``communication.png`` again beside a study's ``communication.json``."""
+    try:
+        rows = rows_from_json(json.loads(Path(path).read_text()))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"--redraw {path}: not a communication.json this tool wrote ({exc})") from exc
+    (Path(path).parent / "communication.md").write_text(markdown(rows))
+    plot(rows, Path(path).parent / "communication.png")
+    return rows
+
+
 def json_safe(value: Any) -> Any:
     """``value`` with every infinite float (an unlimited range) as None: JSON has no infinity."""
     if isinstance(value, float) and math.isinf(value):
@@ -293,7 +312,9 @@ def parse_radio(text: str | None) -> dict[str, Any]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = CommandParser(prog="python -m benchmarks.communication", description=__doc__.split("\n\n")[0])
-    parser.add_argument("runs", nargs="+", type=Path, help="run folders written by marl-train")
+    parser.add_argument("runs", nargs="*", type=Path, help="run folders written by marl-train")
+    parser.add_argument("--redraw", type=Path, metavar="JSON", help="a study's communication.json: write its table "
+                        "and figure again beside it (this commit's plotting code), evaluating nothing")  # fmt: skip
     parser.add_argument("--drops", nargs="+", type=_probability, default=list(DEFAULT_DROPS),
                         help="message drop probabilities (default: %(default)s)")  # fmt: skip
     parser.add_argument("--ranges", nargs="+", type=_range, default=list(DEFAULT_RANGES),
@@ -306,6 +327,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="where to write (default: %(default)s)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    if args.redraw is not None:
+        if args.runs:
+            parser.error("--redraw draws a written study; give no run folders with it")
+        try:
+            rows = redraw(args.redraw)
+        except ConfigError as exc:
+            return refuse(parser.prog, exc)
+        print(markdown(rows), end="")
+        print(f"wrote {args.redraw.parent / 'communication.md'} and communication.png")
+        return 0
+    if not args.runs:
+        parser.error("give run folders to evaluate, or --redraw JSON")
     try:
         extra = parse_radio(args.radio)
         result = run_study(args.runs, args.drops, args.ranges, args.output, extra, args.episodes, args.cutoff,

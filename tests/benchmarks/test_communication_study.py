@@ -90,3 +90,36 @@ def test_a_run_that_cannot_hear_the_radio_is_evaluated_once_as_the_reference_lin
     table = (out / "communication.md").read_text()
     assert table.count("| rescue_4-small_empty-base | any | any |") == 1
     assert (out / "communication.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_written_study_is_redrawn_without_evaluating(run, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "study"
+    argv = [
+        str(run),
+        "--drops",
+        "0",
+        "--ranges",
+        "inf",
+        "0.5",
+        "--episodes",
+        "1",
+        "--output",
+        str(out),
+        "--no-progress",
+    ]
+    assert communication.main(argv) == 0
+    table = (out / "communication.md").read_text()
+    (out / "communication.md").unlink()
+    (out / "communication.png").unlink()
+    monkeypatch.setattr(communication, "run_episodes", lambda *a, **k: pytest.fail("redraw evaluated an episode"))
+    assert communication.main(["--redraw", str(out / "communication.json")]) == 0
+    assert (out / "communication.md").read_text() == table  # the unlimited range is read back as unlimited
+    assert (out / "communication.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    capsys.readouterr()
+    assert communication.main(["--redraw", str(out / "nothing.json")]) == 2
+    assert "not a communication.json this tool wrote" in capsys.readouterr().err
+    for wrong in (["--redraw", str(out / "communication.json"), str(run)], []):
+        with pytest.raises(SystemExit):
+            communication.main(wrong)
+    err = capsys.readouterr().err
+    assert "give no run folders with it" in err and "give run folders to evaluate, or --redraw JSON" in err
