@@ -88,10 +88,9 @@ def refuse_another_method(path: Path, config: TrainConfig) -> None:
     """Raise ``ConfigError`` if the result in ``path`` was made by another method than ``config`` (another recipe,
     env keyword or precision; the seed and how the run executed aside): reporting it as done would put a result of
     settings nobody asked for in their place."""
-    recorded = json.loads(path.read_text())["config"]
     try:
-        made_by = from_dict(recorded)
-    except (ConfigError, TypeError) as exc:
+        made_by = from_dict(json.loads(path.read_text())["config"])
+    except (ConfigError, TypeError, KeyError, ValueError) as exc:  # a damaged file too: never read as done
         raise ConfigError(
             f"{path} records a config this code cannot read ({exc}): move it aside to redo the run"
         ) from exc

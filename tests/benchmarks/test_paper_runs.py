@@ -65,3 +65,7 @@ def test_a_result_or_run_of_another_method_is_refused_not_reported_as_done(tmp_p
     assert sorted(p.relative_to(run) for p in run.rglob("*")) == before and not result.exists()
     assert paper.main(args) == 0  # its own config: skipped in the folder, evaluated again
     assert result.is_file()
+    result.write_text('{"experiment": "rescue_1-small_empty-base"')  # cut short (a disk filled up, say)
+    capsys.readouterr()
+    assert paper.main(args) == 2
+    assert "records a config this code cannot read" in capsys.readouterr().err
