@@ -138,6 +138,13 @@ code_tree() {  # the checkout the lanes must run from: HEAD, or a worktree of th
 case "${1:-}" in
   start)
     [ "${2:-}" = "--take-over" ] && take_over=(--take-over)
+    for lane in 1 2; do  # a second copy of a lane would train the same run folders twice at once
+      pid_file="$state_dir/lane_$lane.pid"
+      if [ -f "$pid_file" ] && kill -0 "$(cat "$pid_file")" 2> /dev/null; then
+        echo "campaign: lane $lane is already running (pid $(cat "$pid_file")); pause it first" >&2
+        exit 2
+      fi
+    done
     mkdir -p "$runs_root" "$keep_root" "$state_dir"
     tree="$(code_tree)"
     echo "campaign: code from $tree ($(git -C "$tree" rev-parse --short HEAD)); kept state in $keep_root"

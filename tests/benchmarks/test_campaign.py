@@ -120,3 +120,19 @@ def test_finished_runs_policies_are_kept_in_the_clone_for_the_study(tmp_path):
     assert sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()) == [
         "config.yaml", "episodes.csv", "policies/policy_00164000.pt"]  # fmt: skip
     assert not (dest / "rescue_4-small_empty-ours").exists()  # its run folder is not on this machine
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_a_second_start_while_a_lane_runs_is_refused(tmp_path):
+    state = tmp_path / "sim-runs"
+    state.mkdir()
+    lane = subprocess.Popen(["sleep", "30"])
+    try:
+        (state / "lane_2.pid").write_text(f"{lane.pid}\n")
+        done = subprocess.run(["bash", str(SCRIPT), "start"], capture_output=True, text=True, check=False,
+                              env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"})  # fmt: skip
+    finally:
+        lane.kill()
+    assert done.returncode == 2, done.stderr
+    assert f"lane 2 is already running (pid {lane.pid}); pause it first" in done.stderr
+    assert not (tmp_path / "sim-runs" / "paper").exists()  # refused before anything was made
