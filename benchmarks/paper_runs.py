@@ -17,7 +17,14 @@ import torch
 
 import sim_env
 from benchmarks.paper_layout import result_path, run_folder
-from marl_agents.config import ConfigError, TrainConfig, from_dict, method_differences, train_config
+from marl_agents.config import (
+    ConfigError,
+    TrainConfig,
+    describe_differences,
+    from_dict,
+    method_differences,
+    train_config,
+)
 from marl_agents.evaluate import evaluate_run
 from marl_agents.learner import Precision
 from marl_agents.provenance import cpu_model, git_commit
@@ -96,7 +103,7 @@ def refuse_another_method(path: Path, config: TrainConfig) -> None:
         ) from exc
     diff = method_differences(made_by, config)
     if diff:
-        shown = ", ".join(f"{key} ({made_by.to_dict()[key]!r} there, {config.to_dict()[key]!r} asked)" for key in diff)
+        shown = describe_differences(made_by, config, diff)
         raise ConfigError(f"{path} is a result of another method, which differs in {shown}: give these overrides "
                           "their own --results, --runs-root and --keep-root")  # fmt: skip
 

@@ -290,6 +290,12 @@ def method_differences(a: TrainConfig, b: TrainConfig) -> list[str]:
     return config_differences(a, b, ignore={"seed", *EXECUTION_KEYS})
 
 
+def describe_differences(there: TrainConfig, asked: TrainConfig, keys: Iterable[str]) -> str:
+    """``keys`` as ``"lr (0.01 there, 0.001 asked)"``, comma-separated: what a refusal names for each differing key."""
+    left, right = there.to_dict(), asked.to_dict()
+    return ", ".join(f"{key} ({left[key]!r} there, {right[key]!r} asked)" for key in keys)
+
+
 def train_config(experiment: str, **overrides: Any) -> TrainConfig:
     """The paper's settings for ``experiment``, with ``overrides`` on top (any ``TrainConfig`` field).
 

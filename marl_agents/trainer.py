@@ -37,7 +37,15 @@ import torch
 from tqdm.auto import tqdm
 
 from marl_agents.checkpoint import CheckpointError, load_checked, save_atomic
-from marl_agents.config import ConfigError, TrainConfig, config_differences, from_dict, load_config, save_config
+from marl_agents.config import (
+    ConfigError,
+    TrainConfig,
+    config_differences,
+    describe_differences,
+    from_dict,
+    load_config,
+    save_config,
+)
 from marl_agents.decision_log import DecisionLog
 from marl_agents.envs import EnvPool, StepResult
 from marl_agents.exploration import acts_on_ground_truth_intention, epsilon
@@ -590,7 +598,7 @@ def _refuse_another_config(run_dir: Path, config: TrainConfig) -> None:
         raise CheckpointError(f"{run_dir} holds a run without a readable config.yaml: {exc}") from exc
     diff = config_differences(saved, config)
     if diff:
-        shown = ", ".join(f"{key} ({saved.to_dict()[key]!r} there, {config.to_dict()[key]!r} asked)" for key in diff)
+        shown = describe_differences(saved, config, diff)
         raise CheckpointError(f"{run_dir} holds a run of another config, which differs in {shown}: train this "
                               "config in another folder (another runs root), or resume that run as it is")  # fmt: skip
 
