@@ -5,9 +5,10 @@
     python -m benchmarks.communication --redraw STUDY/communication.json   # the table and figure again, no episodes
 
 Every run folder (``marl-train``'s) is evaluated with the paper's protocol (``marl_agents.evaluate``: seeded test
-episodes, epsilon 0.01) once per point of the grid drops x ranges. The radio of a point (docs/communication.md) is
-the run's own (a run trained under a noisy channel keeps its latency, rebroadcasts, ...) with the point's ``drop``
-and ``range``, and the ``--radio`` fields on top; ``inf`` is no range limit.
+episodes, epsilon 0.01) once per point of the grid drops x ranges (a drop rate of 1 delivers nothing at any range:
+its points share one evaluation). The radio of a point (docs/communication.md) is the run's own (a run trained under
+a noisy channel keeps its latency, rebroadcasts, ...) with the point's ``drop`` and ``range``, and the ``--radio``
+fields on top; ``inf`` is no range limit.
 
 Runs of the same experiment trained under the same radio are one method (their seeds pooled, mean +- population
 std over runs). The cutoff of a team and layout follows the paper's rule with every method's grid points as the
@@ -59,6 +60,15 @@ def point_radio(config: TrainConfig, drop: float, range_m: float, extra: Mapping
     return make_communication(fields).to_dict()  # validated: a bad --radio field is named here
 
 
+def delivery_key(radio: Mapping[str, Any]) -> dict[str, Any]:
+    """``radio`` with what cannot change a delivery left out: a radio that loses every message (bernoulli drop 1)
+    delivers nothing at any range or line of sight, so those points are one evaluation (the same episodes, since the
+    radio's random stream feeds nothing else)."""
+    if radio.get("drop_model") == "bernoulli" and radio.get("drop") == 1.0:
+        return {**radio, "range": None, "line_of_sight": False}
+    return dict(radio)
+
+
 def hears_the_radio(config: TrainConfig) -> bool:
     """Whether a run's observations hold any intention input (an intention map, its baseline channels, a history
     map), the only way a broadcast reaches a policy."""
@@ -97,11 +107,15 @@ def evaluate_grid(run_dirs: Sequence[Path], drops: Sequence[float], ranges: Sequ
                            "messages_received": 0, "messages_lost": 0, "summary": summarize(records),
                            "episodes": records})  # fmt: skip
             continue
+        evaluated: dict[str, list] = {}  # one evaluation per radio that delivers differently
         for drop in drops:
             for range_m in ranges:
                 radio = point_radio(config, drop, range_m, extra)
-                point_config = config.replace(env={**config.env, "communication": radio})
-                records = run_episodes(point_config, policy, n, seed, progress=progress)
+                key = json.dumps(delivery_key(radio), sort_keys=True)
+                if key not in evaluated:
+                    point_config = config.replace(env={**config.env, "communication": radio})
+                    evaluated[key] = run_episodes(point_config, policy, n, seed, progress=progress)
+                records = evaluated[key]
                 received = sum(r.get("messages_received", 0) for r in records)
                 lost = sum(r.get("messages_lost", 0) for r in records)
                 points.append({"run": str(run_dir), "policy": str(path), "experiment": config.experiment,

@@ -62,6 +62,28 @@ def test_the_study_evaluates_a_run_over_the_grid_and_writes_json_table_and_figur
     assert (out / "communication.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_a_radio_that_loses_every_message_is_evaluated_once_for_all_its_ranges(run, tmp_path, monkeypatch):
+    calls = []
+    real = communication.run_episodes
+    monkeypatch.setattr(
+        communication, "run_episodes", lambda config, *a, **k: calls.append(config) or real(config, *a, **k)
+    )
+    points = communication.evaluate_grid([run], [0.0, 1.0], [float("inf"), 0.5], {}, episodes=1, progress=False)
+    radios = [c.env["communication"] for c in calls]
+    assert [(r["drop"], r["range"]) for r in radios] == [(0.0, None), (0.0, 0.5), (1.0, None)]
+    silent = [p for p in points if p["drop"] == 1.0]
+    assert [p["range"] for p in silent] == [float("inf"), 0.5] and silent[0]["episodes"] == silent[1]["episodes"]
+    assert silent[1]["radio"]["range"] == 0.5  # each point still names its own radio
+
+
+def test_only_what_cannot_change_a_delivery_is_left_out_of_the_key():
+    lossy = CommunicationConfig(drop=0.5, range=0.5, line_of_sight=True).to_dict()
+    assert communication.delivery_key(lossy) == lossy
+    deaf = CommunicationConfig(drop=1.0, range=0.5, line_of_sight=True, latency=3).to_dict()
+    assert communication.delivery_key(deaf) == {**deaf, "range": None, "line_of_sight": False}
+    assert communication.delivery_key(deaf)["latency"] == 3
+
+
 def test_the_study_refuses_bad_radio_fields(run, tmp_path, capsys):
     assert communication.main([str(run), "--radio", "{latncy: 3}", "--output", str(tmp_path)]) == 2
     assert "unknown communication key 'latncy'" in capsys.readouterr().err
