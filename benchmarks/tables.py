@@ -292,8 +292,9 @@ def to_markdown(table: dict) -> str:
         lines.append("| " + " | ".join(line) + " |")
     lines += ["", "Cells: objects gathered, mean +- population std over training runs (runs in brackets), at the "
               f"cutoff (the paper's rule) and at the fixed tick of {fixed} ticks; '{MISSING}': no results. "
-              "Network: the Q-network that made the row's runs (`fast` and `fast_fullview`: ours for the CPU; "
-              "`paper`: the paper's); runs of different networks are never pooled, a layout gets a row per network. "
+              "Network: the Q-network that made the row's runs (`paper`: the paper's; every other one is this "
+              "package's, for the CPU: docs/learner.md); runs of different networks are never pooled, a layout gets "
+              "a row per network. "
               "Welch p and rank p: two-sided Welch's t-test and Mann-Whitney U test of ours against base on the "
               f"per-run values at the cutoff; '{NOT_APPLICABLE}': the test is not defined (fewer than 2 runs on a "
               "side; Welch: both samples constant; rank: all values equal)."]  # fmt: skip
