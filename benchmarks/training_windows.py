@@ -96,6 +96,18 @@ def table(name: str, ws: Sequence[Window]) -> str:
     return "\n".join(lines)
 
 
+def short_names(sources: Sequence[str]) -> list[str]:
+    """Each source's path without the leading folders every source shares (the last three parts for one source):
+    ``.../lifting_4-small_empty-ours/smooth_ego/seed_0`` and ``...-base/...`` read as what tells them apart."""
+    parts = [Path(source).parts for source in sources]
+    if len(parts) == 1:
+        return ["/".join(parts[0][-3:])]
+    shared = 0
+    while all(len(p) > shared + 1 and p[shared] == parts[0][shared] for p in parts):
+        shared += 1
+    return ["/".join(p[shared:]) for p in parts]
+
+
 def plot(runs: dict[str, list[Window]], path: Path) -> None:
     import matplotlib
 
@@ -103,7 +115,7 @@ def plot(runs: dict[str, list[Window]], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    for name, ws in runs.items():
+    for name, ws in zip(short_names(list(runs)), runs.values(), strict=True):
         mids = [(w.start + w.end) / 2 for w in ws]
         top.plot(mids, [w.objects_per_1000 for w in ws], marker="o", label=name)
         bottom.plot(mids, [w.collisions_per_decision for w in ws], marker="o", label=name)

@@ -48,3 +48,13 @@ def test_a_committed_kept_state_gives_the_probe_table_its_figures():
     ws = tw.windows(tw.episode_rows(kept), 4000)
     assert [round(w.objects_per_1000, 2) for w in ws] == [3.88, 4.11, 2.83, 1.98, 1.54, 1.11]
     assert round(ws[-1].collisions_per_decision, 3) == 0.004 and ws[-1].partial
+
+
+def test_the_plot_names_each_run_by_what_tells_it_from_the_others():
+    runs = ["results/runs/paper/lifting_4-small_empty-ours/smooth_ego/seed_0",
+            "results/runs/paper/lifting_4-small_empty-base/smooth_ego/seed_0"]  # fmt: skip
+    assert tw.short_names(runs) == ["lifting_4-small_empty-ours/smooth_ego/seed_0",
+                                    "lifting_4-small_empty-base/smooth_ego/seed_0"]  # fmt: skip
+    assert tw.short_names(["a/b/c/d/e"]) == ["c/d/e"]
+    assert tw.short_names(["a/x/seed_0", "a/x/seed_1"]) == ["seed_0", "seed_1"]
+    assert tw.short_names(["a/x", "a/x"]) == ["x", "x"]  # never empty, even for the same folder twice
