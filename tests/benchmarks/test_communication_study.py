@@ -74,6 +74,10 @@ def test_a_radio_that_loses_every_message_is_evaluated_once_for_all_its_ranges(r
     silent = [p for p in points if p["drop"] == 1.0]
     assert [p["range"] for p in silent] == [float("inf"), 0.5] and silent[0]["episodes"] == silent[1]["episodes"]
     assert silent[1]["radio"]["range"] == 0.5  # each point still names its own radio
+    # Sharing is exact: evaluated on its own, the shorter range's point gives the same episodes.
+    config = calls[-1].replace(env={**calls[-1].env, "communication": silent[1]["radio"]})
+    _, policy, _ = communication.load_policy(run)
+    assert real(config, policy, 1, 0, progress=False) == silent[0]["episodes"]
 
 
 def test_only_what_cannot_change_a_delivery_is_left_out_of_the_key():
