@@ -1,0 +1,36 @@
+experiment: rescue_4-small_empty-ours
+network: fast
+total_decisions: 15000
+warmup_decisions: 375
+batch_size: 32
+buffer_size: 10000
+optimizer: sgd
+lr: 0.01
+momentum: 0.9
+weight_decay: 0.0001
+grad_clip: 100.0
+exploration_fraction: 0.1
+final_epsilon: 0.01
+train_every: 4
+target_update_every: 1000
+gamma: 0.35
+discount: constant
+smdp_ticks_per_step: 30.0
+bootstrap_truncation: false
+predicted_intention_fraction: 0.9
+num_workers: 1
+workers_backend: process
+seed: 2
+device: auto
+amp: true
+numerics: portable
+channels_last: true
+overlap_updates: false
+torch_threads: 1
+checkpoint_every: 1000
+logger: tensorboard
+eval_episodes: 20
+eval_epsilon: 0.01
+env:
+  communication:
+    drop: 0.5
