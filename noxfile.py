@@ -152,6 +152,14 @@ def bench_numerics(session: nox.Session) -> None:
 
 
 @nox.session(python=PYTHON)
+def bench_campaign(session: nox.Session) -> None:
+    """What one campaign run costs (smooth_ego, one thread, portable): decisions/s and core-hours a full-budget run,
+    ``-- --baseline-commit REV`` beside an older commit (benchmarks/results/bench_campaign.json)."""
+    _install_with_torch(session, ".[agents]")
+    session.run("python", "-m", "benchmarks.bench_campaign", *session.posargs)
+
+
+@nox.session(python=PYTHON)
 def paper(session: nox.Session) -> None:
     """Train and evaluate paper experiments (not run by default): nox -s paper -- --preset rescue --seeds 3
     (add ``--backend ray [--address auto]`` to run each (experiment, seed) as a Ray task)."""

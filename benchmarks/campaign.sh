@@ -119,7 +119,11 @@ EOF
 
 code_tree() {  # the checkout the lanes must run from: HEAD, or a worktree of the commit the kept states name
   local commits head
-  commits="$(kept_commits | sort -u)"
+  # A failure here must stop `start` (errexit does not reach into $(...)): else the lanes would run HEAD's code.
+  if ! commits="$(kept_commits | sort -u)"; then
+    echo "campaign: cannot read the kept states' commits (is the package's Python environment active?)" >&2
+    exit 2
+  fi
   head="$(git rev-parse HEAD)"
   if [ -z "$commits" ] || [ "$commits" = "$head" ]; then
     echo "$repo"

@@ -17,11 +17,13 @@ from typing import Any
 
 from marl_agents.env_runner import EnvRunner, StepResult
 from marl_agents.errors import CheckpointError, ConfigError, WorkerError
+from marl_agents.memory import keep_freed_memory
 
 
 def _worker_main(conn, env_kwargs: dict, seed: int, worker: int) -> None:
     # Ctrl-C reaches the whole process group; the learner handles it (a final checkpoint needs these workers).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    keep_freed_memory()  # as the learner's process does (marl_agents.memory)
     runner = EnvRunner(env_kwargs, seed, worker)
     try:
         while True:

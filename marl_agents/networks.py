@@ -141,28 +141,23 @@ class PaperFCN(nn.Module):
         return self.out(x)
 
 
-def space_to_depth(x: torch.Tensor) -> torch.Tensor:
-    """The 2 x 2 space-to-depth of ``x`` ``(B, C, H, W)``: channels-last ``(B, 4C, H/2, W/2)``, channels in (dy, dx, c)
-    order.
+class PatchConv2d(nn.Conv2d):
+    """A 2 x 2 stride-2 convolution whose weight is kept as the 1x1 convolution after ``pixel_unshuffle(x, 2)``
+    (``(out, 4C, 1, 1)``, channels in (c, dy, dx) order), the form the CPU networks' checkpoints hold.
 
-    ``pixel_unshuffle`` orders them (c, dy, dx) and returns NCHW, which every convolution then copies to channels-last
-    again (twice per pass here, and again in the backward); this order is one copy from a channels-last view.
+    The two compute the same sums; this one reads the input as it is, where a rearranged copy of the input
+    (``pixel_unshuffle`` or a space-to-depth view) cost two copies of the 96 x 96 input per pass. Its output is
+    channels-last, the layout oneDNN's CPU convolutions run fastest in, whatever the input's layout.
     """
-    b, c, h, w = x.shape
-    pixels = x.contiguous(memory_format=torch.channels_last).permute(0, 2, 3, 1)  # (b, h, w, c), a view
-    blocks = pixels.reshape(b, h // 2, 2, w // 2, 2, c).permute(0, 1, 3, 2, 4, 5)  # (b, h/2, w/2, dy, dx, c)
-    return blocks.reshape(b, h // 2, w // 2, 4 * c).permute(0, 3, 1, 2)
 
-
-class SpaceToDepthConv2d(nn.Conv2d):
-    """A 1x1 convolution of ``space_to_depth``'s output whose weights keep ``pixel_unshuffle``'s (c, dy, dx)
-    channel order, so its parameters, initialisation and function are those of a 1x1 convolution after
-    ``pixel_unshuffle``."""
+    def __init__(self, in_channels: int, out_channels: int, bias: bool = False):
+        super().__init__(4 * in_channels, out_channels, 1, bias=bias)
+        self.patch_channels = in_channels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out_channels, in_channels = self.weight.shape[:2]
-        weight = self.weight.view(out_channels, in_channels // 4, 4, 1, 1).transpose(1, 2)
-        return self._conv_forward(x, weight.reshape(out_channels, in_channels, 1, 1), self.bias)
+        out_channels = self.weight.shape[0]
+        weight = self.weight.view(out_channels, self.patch_channels, 2, 2)
+        return F.conv2d(x, weight.contiguous(memory_format=torch.channels_last), self.bias, stride=2)
 
 
 def depth_to_space(x: torch.Tensor) -> torch.Tensor:
@@ -173,24 +168,23 @@ def depth_to_space(x: torch.Tensor) -> torch.Tensor:
 
 
 class FastFCN(nn.Module):
-    """The CPU network: a small ResNet U-Net between 48 x 48 and 12 x 12, pixel-exact through space-to-depth.
+    """The CPU network: a small ResNet U-Net between 48 x 48 and 12 x 12, pixel-exact through 2 x 2 patches.
 
-    The 96 x 96 input is rearranged losslessly into 48 x 48 x 4C (``space_to_depth``: each 2 x 2 block's pixels as
-    channels) and mixed by a 1x1 convolution; stride-2 basic blocks go down to 24 x 24 x 2w and 12 x 12 x 4w. The
-    decoder adds a 1x1 lateral of each encoder feature to the bilinearly upsampled coarser one (feature-pyramid
-    style, no concatenation at the finer scales), sees the rearranged input again at 48 x 48, and predicts each
-    2 x 2 block's four Q-values per action channel, put back in place by ``depth_to_space``. So every output pixel
-    is computed from its own input pixel's values, as in a full-resolution head, with no work at 96 x 96: on a CPU
-    a batch-32 update costs about a quarter of ``FullResolutionFCN``'s (``nox -s bench_learner``).
+    Each 2 x 2 block of the 96 x 96 input is mixed by a 2 x 2 stride-2 convolution (``PatchConv2d``: a 1x1
+    convolution of the block's pixels as channels, lossless) to 48 x 48 x w; stride-2 basic blocks go down to
+    24 x 24 x 2w and 12 x 12 x 4w. The decoder adds a 1x1 lateral of each encoder feature to the bilinearly
+    upsampled coarser one (feature-pyramid style, no concatenation at the finer scales), sees the input's 2 x 2
+    blocks again at 48 x 48, and predicts each 2 x 2 block's four Q-values per action channel, put back in place by
+    ``depth_to_space``. So every output pixel is computed from its own input pixel's values, as in a
+    full-resolution head, with no work at 96 x 96: on a CPU a batch-32 update costs about a quarter of
+    ``FullResolutionFCN``'s (``nox -s bench_learner``).
     """
-
-    lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 16, full_view: bool = False):
         super().__init__()
-        w, s2d = width, 4 * in_channels
-        # 48: a 2x2 stride-2 convolution, as a 1x1 on the rearranged input
-        self.stem = nn.Sequential(SpaceToDepthConv2d(s2d, w, 1, bias=False), TargetAwareBatchNorm2d(w), nn.ReLU(True))
+        w, c = width, in_channels
+        # 48: a 2x2 stride-2 convolution, kept as a 1x1 on the rearranged input
+        self.stem = nn.Sequential(PatchConv2d(c, w), TargetAwareBatchNorm2d(w), nn.ReLU(True))
         self.down1 = BasicBlock(w, 2 * w, 2)  # 24
         self.down2 = BasicBlock(2 * w, 4 * w, 2)  # 12
         self.project2 = nn.Conv2d(4 * w, 2 * w, 1, bias=False)
@@ -198,7 +192,7 @@ class FastFCN(nn.Module):
         self.norm1 = TargetAwareBatchNorm2d(2 * w)
         self.project1 = nn.Conv2d(2 * w, w, 1, bias=False)
         self.lateral0 = nn.Conv2d(w, w, 1, bias=False)
-        self.pixels0 = SpaceToDepthConv2d(s2d, w, 1, bias=False)  # the input again (a sum, not a concatenation)
+        self.pixels0 = PatchConv2d(c, w)  # the input again (a sum, not a concatenation)
         self.norm0 = TargetAwareBatchNorm2d(w)
         self.out = nn.Conv2d(w, 4 * out_channels, 1)  # 2 x 2 Q-values per action channel and 48 x 48 cell
         self.context: nn.Module | None = None
@@ -210,21 +204,20 @@ class FastFCN(nn.Module):
         _init_weights(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pixels = space_to_depth(x)
-        f0 = self.stem(pixels)
+        f0 = self.stem(x)
         f1 = self.down1(f0)
         f2 = self.down2(f1)
         if self.context is not None:
             f2 = F.relu(self.norm2(self.lateral2(f2) + _up(self.project3(self.context(f2)), f2.shape[-2:])))
         y1 = F.relu(self.norm1(self.lateral1(f1) + _up(self.project2(f2), f1.shape[-2:])))
-        y0 = F.relu(self.norm0(self.lateral0(f0) + self.pixels0(pixels) + _up(self.project1(y1), f0.shape[-2:])))
+        y0 = F.relu(self.norm0(self.lateral0(f0) + self.pixels0(x) + _up(self.project1(y1), f0.shape[-2:])))
         return depth_to_space(self.out(y0))
 
 
 class SmoothFCN(nn.Module):
     """A CPU network with a whole-map view and a Q-map that is smooth at 96 x 96: ``fast_fullview``'s encoder.
 
-    Encoder as in ``FastFCN(full_view=True)``: the input rearranged into 48 x 48 x 4C, stride-2 basic blocks to
+    Encoder as in ``FastFCN(full_view=True)``: the input's 2 x 2 blocks mixed to 48 x 48, stride-2 basic blocks to
     24 x 24, 12 x 12 and 6 x 6, so that every Q-value sees the whole map. The decoder adds 1x1 laterals of each
     encoder feature to the bilinearly upsampled coarser one up to 48 x 48, where a 1x1 convolution gives one Q-value
     per action channel and cell, and the Q-map is the bilinear x2 upsampling of that. This is the paper network's
@@ -234,12 +227,10 @@ class SmoothFCN(nn.Module):
     pixel of a 2 x 2 block weights of its own (a checkerboard in its Q-maps).
     """
 
-    lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
-
     def __init__(self, in_channels: int, out_channels: int, width: int = 16):
         super().__init__()
-        w, s2d = width, 4 * in_channels
-        self.stem = nn.Sequential(SpaceToDepthConv2d(s2d, w, 1, bias=False), TargetAwareBatchNorm2d(w), nn.ReLU(True))
+        w, c = width, in_channels
+        self.stem = nn.Sequential(PatchConv2d(c, w), TargetAwareBatchNorm2d(w), nn.ReLU(True))
         self.down1 = BasicBlock(w, 2 * w, 2)  # 24
         self.down2 = BasicBlock(2 * w, 4 * w, 2)  # 12
         self.context = nn.Sequential(BasicBlock(4 * w, 8 * w, 2), BasicBlock(8 * w, 8 * w))  # 6: the whole map
@@ -257,7 +248,7 @@ class SmoothFCN(nn.Module):
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """The 48 x 48 features the 1x1 head reads."""
-        f0 = self.stem(space_to_depth(x))
+        f0 = self.stem(x)
         f1 = self.down1(f0)
         f2 = self.down2(f1)
         f2 = F.relu(self.norm2(self.lateral2(f2) + _up(self.project3(self.context(f2)), f2.shape[-2:])))
@@ -304,7 +295,7 @@ class Trunk24FCN(nn.Module):
 
     The paper network keeps all four ResNet stages (64 to 512 channels) at 24 x 24 and sees the whole map through
     their depth; ``fast`` and ``smooth`` go down to 12 x 12 and 6 x 6 and bring the coarse context back through 1x1
-    laterals. Here the input is rearranged into 48 x 48 x 4C (``space_to_depth``) and mixed by a 1x1 convolution, a
+    laterals. Here the input's 2 x 2 blocks are mixed by a 2 x 2 stride-2 convolution (``PatchConv2d``) to 48 x 48, a
     stride-2 basic block goes to 24 x 24, and six basic blocks of ``width`` channels stay there, dilated
     1, 1, 2, 2, 4, 4 so that six of them reach the whole map (a receptive-field radius of 29 cells of 4 px) at the
     cost of six undilated ones. The head is the paper's in form: a 1x1 convolution, bilinear x2 to 48 x 48 where a
@@ -312,13 +303,12 @@ class Trunk24FCN(nn.Module):
     to 96 x 96 (smooth: no block pattern).
     """
 
-    lays_out_its_input = True  # its input only passes through space_to_depth, which lays it out itself
     DILATIONS = (1, 1, 2, 2, 4, 4)
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 24):
         super().__init__()
-        w, w0, s2d = width, 16, 4 * in_channels
-        self.stem = nn.Sequential(SpaceToDepthConv2d(s2d, w0, 1, bias=False), TargetAwareBatchNorm2d(w0), nn.ReLU(True))
+        w, w0, c = width, 16, in_channels
+        self.stem = nn.Sequential(PatchConv2d(c, w0), TargetAwareBatchNorm2d(w0), nn.ReLU(True))
         self.down = BasicBlock(w0, w, 2)  # 24
         self.trunk = nn.Sequential(*(BasicBlock(w, w, dilation=d) for d in self.DILATIONS))
         self.head = _conv_bn_relu(w, w0, 1)
@@ -328,7 +318,7 @@ class Trunk24FCN(nn.Module):
         _init_weights(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        f0 = self.stem(space_to_depth(x))
+        f0 = self.stem(x)
         y = self.head(self.trunk(self.down(f0)))
         y0 = F.relu(self.norm0(self.lateral0(f0) + _up(y, f0.shape[-2:])))
         return _up(self.out(y0), x.shape[-2:]).contiguous()
@@ -400,8 +390,9 @@ class FlatQValues(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         device = observation.device.type
-        # Under autocast, straight to its dtype (the first convolution would cast a float32 copy again).
-        x = observation.to(torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32)
-        if self.channels_last and not getattr(self.network, "lays_out_its_input", False):
-            x = x.contiguous(memory_format=torch.channels_last)
+        # Under autocast, straight to its dtype (the first convolution would cast a float32 copy again); the cast
+        # and the layout change are one copy.
+        dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32
+        layout = torch.channels_last if self.channels_last else torch.preserve_format
+        x = observation.to(dtype, memory_format=layout)
         return self.network(x).float().flatten(-3)

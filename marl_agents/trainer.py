@@ -63,7 +63,7 @@ from marl_agents.kept_state import (
     write_kept_state,
 )
 from marl_agents.logs import RunLogger, check_tracker
-from marl_agents.memory import trim_heap
+from marl_agents.memory import keep_freed_memory, trim_heap
 from marl_agents.numerics import check_numerics
 from marl_agents.policy import TeamPolicy
 from marl_agents.replay import export_buffer, import_buffer
@@ -197,6 +197,7 @@ class Trainer:
                           stacklevel=2)  # fmt: skip
         self.threads = learner_threads(config)
         torch.set_num_threads(self.threads)
+        keep_freed_memory()  # the update's activations reuse heap space instead of fresh pages (marl_agents.memory)
         random.seed(config.seed)
         np.random.seed(config.seed)
         torch.manual_seed(config.seed)

@@ -136,3 +136,18 @@ def test_a_second_start_while_a_lane_runs_is_refused(tmp_path):
     assert done.returncode == 2, done.stderr
     assert f"lane 2 is already running (pid {lane.pid}); pause it first" in done.stderr
     assert not (tmp_path / "sim-runs" / "paper").exists()  # refused before anything was made
+
+
+@pytest.mark.skipif(shutil.which("bash") is None or shutil.which("git") is None, reason="needs bash and git")
+def test_start_refuses_when_the_kept_states_cannot_be_read(tmp_path):
+    # A Python without torch cannot read the kept states' commits: start must stop there, not run HEAD's code.
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "python"
+    fake.write_text("#!/bin/sh\nexit 1\n")
+    fake.chmod(0o755)
+    env = {"PATH": f"{bin_dir}:/usr/bin:/bin", "HOME": str(tmp_path), "RUNS_ROOT": str(tmp_path / "runs")}
+    done = subprocess.run(["bash", str(SCRIPT), "start"], env=env, capture_output=True, text=True)
+    assert done.returncode == 2
+    assert "cannot read the kept states' commits" in done.stderr
+    assert not (tmp_path / "sim-runs" / "lane_1.pid").exists()

@@ -12,7 +12,7 @@ import sim_env
 from marl_agents.config import train_config
 from marl_agents.errors import ConfigError
 from marl_agents.learner import TypeLearner, batch_from_arrays
-from marl_agents.networks import SpaceToDepthConv2d, build_network, depth_to_space, space_to_depth
+from marl_agents.networks import PatchConv2d, build_network, depth_to_space
 from marl_agents.policy import TeamPolicy
 from marl_agents.transitions import MacroTransition
 
@@ -145,21 +145,22 @@ def test_the_smooth_and_paper_q_maps_have_no_block_pattern_and_fast_ones_do():
     assert _block_pattern("fast") > 0.05 and _block_pattern("fast_fullview") > 0.05
 
 
-def test_fast_network_rearrangements_are_exact_and_keep_pixel_unshuffle_weights():
-    x = torch.arange(2 * 3 * 6 * 8, dtype=torch.float32).reshape(2, 3, 6, 8)
-    blocks = space_to_depth(x)
-    assert blocks.shape == (2, 12, 3, 4) and blocks.is_contiguous(memory_format=torch.channels_last)
-    # Channels in (dy, dx, c) order: the same values as pixel_unshuffle's (c, dy, dx), permuted.
-    unshuffled = torch.nn.functional.pixel_unshuffle(x, 2)
-    order = [c * 4 + d for d in range(4) for c in range(3)]
-    assert torch.equal(blocks, unshuffled[:, order])
-    assert torch.equal(depth_to_space(torch.nn.functional.pixel_unshuffle(x, 2)), x)
-    # The convolution's weights keep pixel_unshuffle's order: it computes what a 1x1 convolution after it computes.
+def test_patch_convolution_is_the_1x1_after_pixel_unshuffle_with_its_weights():
     torch.manual_seed(0)
-    conv = SpaceToDepthConv2d(12, 5, 1)
+    x = torch.rand(2, 3, 6, 8)
+    conv = PatchConv2d(3, 5, bias=True)
     plain = torch.nn.Conv2d(12, 5, 1)
-    plain.load_state_dict(conv.state_dict())
-    torch.testing.assert_close(conv(blocks), plain(unshuffled))
+    plain.load_state_dict(conv.state_dict())  # the checkpoints' form: (out, 4C, 1, 1) in (c, dy, dx) order
+    y = conv(x)
+    assert y.shape == (2, 5, 3, 4) and y.is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(y, plain(torch.nn.functional.pixel_unshuffle(x, 2)))
+    # The same numbers whatever the input's layout.
+    assert torch.equal(conv(x.contiguous(memory_format=torch.channels_last)), y)
+
+
+def test_depth_to_space_inverts_pixel_unshuffle():
+    x = torch.arange(2 * 3 * 6 * 8, dtype=torch.float32).reshape(2, 3, 6, 8)
+    assert torch.equal(depth_to_space(torch.nn.functional.pixel_unshuffle(x, 2)), x)
 
 
 def test_paper_network_features_are_24x24x512():
