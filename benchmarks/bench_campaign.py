@@ -122,7 +122,9 @@ def format_table(result: dict) -> str:
     ]
     for key, row in result["median"].items():
         code, mode = key.split(" ")
-        label = result["code"] if code == "current" else result["baseline_commit"]
+        label = (
+            (result["code"]["commit"] or "not a git checkout")[:7] if code == "current" else result["baseline_commit"]
+        )
         cells = " | ".join(f"{row['ms_per_decision'].get(s, 0.0):.1f}" for s in sections)
         rows.append(f"| {code} ({label}) | {mode} | {row['decisions_per_s']:.2f} | "
                     f"{row['core_hours_full_budget']:.2f} | {cells} |")  # fmt: skip

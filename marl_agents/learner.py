@@ -188,12 +188,13 @@ class TypeLearner:
 
     def _dqn_step(self, batch: TensorDictBase) -> dict[str, float]:
         self.q_network.train()
-        states = batch
-        if self.precision.dtype is not None:
-            # The loss runs the network three times on two state tensors: cast each once, not at every pass.
-            states = batch.clone(False)
-            for key in ("observation", ("next", "observation")):
-                states[key] = batch[key].to(self.precision.dtype)
+        # The loss runs the network three times on two state tensors: cast and lay out each once, in one copy, not
+        # at every pass (FlatQValues then finds them ready).
+        dtype = self.precision.dtype or torch.float32
+        layout = torch.channels_last if self.config.channels_last else torch.preserve_format
+        states = batch.clone(False)
+        for key in ("observation", ("next", "observation")):
+            states[key] = batch[key].to(dtype, memory_format=layout)
         with self.precision.autocast():
             loss = self.loss(states)["loss"]
         self.optimizer.zero_grad(set_to_none=True)
