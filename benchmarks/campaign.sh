@@ -22,9 +22,10 @@
 # RUNS_ROOT (default ~/sim-runs/paper); each run's kept state under benchmarks/runs/<experiment>/<network>/seed_<s>/
 # in this clone (commit it: git add benchmarks/runs benchmarks/results && git commit); results under
 # benchmarks/results/paper. A run resumes from its checkpoint when its run folder is there, else from its kept state;
-# its kept folder is removed when its result lands. A kept state resumes only under the commit that wrote it: when
-# the kept states name another commit than HEAD, the lanes run from a worktree of that commit (~/sim-campaign-<commit>),
-# reading and writing this clone's benchmarks/runs and benchmarks/results. Each kept folder's claim.json names the
+# its kept folder is removed when its result lands. Every run trains from a worktree of one commit
+# (~/sim-campaign-<commit>), reading and writing this clone's benchmarks/runs and benchmarks/results, so that a
+# commit made while the lanes run changes no run: a kept state resumes only under the commit that wrote it, and a
+# run that starts afresh starts under the commit HEAD was at `start`. Each kept folder's claim.json names the
 # machine that advances the run; `pause` releases the claims, and a run claimed by a machine that is gone (one that
 # was not paused) is resumed only with --take-over.
 set -euo pipefail
@@ -39,17 +40,21 @@ state_dir="$HOME/sim-runs"
 network=smooth_ego
 seeds=3
 
-run() {  # run NETWORK EXPERIMENT... --seeds N
-  local net="$1"
+run() {  # run NETWORK EXPERIMENT --seeds N
+  local net="$1" tree
   shift
+  tree="$(tree_for "$keep_root/$1")"
   # numerics=portable: the same numbers on every x86-64 CPU model, so a run moves from session to session (whose CPU
   # models differ) bit for bit; the pins must be set before Python starts (marl_agents.numerics).
+  cd "$tree"  # no subshell: pause signals the lane's own children
   python -m marl_agents.numerics python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 \
       numerics=portable --runs-root "$runs_root" --results "$results" --keep-root "$keep_root" "${take_over[@]}"
 }
 radio_run() {  # radio_run RADIO_NAME NETWORK EXPERIMENT --seeds N [env.communication=...]
-  local name="$1" net="$2"
+  local name="$1" net="$2" tree
   shift 2
+  tree="$(tree_for "$keep_root/radio/$name/$1")"
+  cd "$tree"
   python -m marl_agents.numerics python -m benchmarks.paper --experiments "$@" network="$net" torch_threads=1 \
       numerics=portable --runs-root "$runs_root/radio/$name" --results "$radio_results/$name" \
       --keep-root "$keep_root/radio/$name" "${take_over[@]}"
@@ -104,39 +109,41 @@ lane_2() {
   done
 }
 
-kept_commits() {  # the commits that the kept states were written by, one a line
-  python - "$keep_root" <<'EOF'
+kept_commits() {  # kept_commits DIR: the commits that the kept states under DIR were written by, one a line
+  # (the probes' kept states, under benchmarks/runs/probes, are not the campaign's); none where DIR is not there
+  [ -d "$1" ] || return 0
+  find "$1" -name kept_state.pt -not -path "$keep_root/probes/*" | sort | python -c '
 import sys
-from pathlib import Path
 
 import torch
 
-root = Path(sys.argv[1])  # the paper's runs and the radio study's; not the probes (benchmarks/runs/probes)
-for path in sorted([*root.glob("*/*/seed_*/kept_state.pt"), *root.glob("radio/*/*/*/seed_*/kept_state.pt")]):
+for path in sys.stdin.read().split():
     print(torch.load(path, map_location="cpu", weights_only=True)["code"]["commit"])
-EOF
+'
 }
 
-code_tree() {  # the checkout the lanes must run from: HEAD, or a worktree of the commit the kept states name
-  local commits head
-  # A failure here must stop `start` (errexit does not reach into $(...)): else the lanes would run HEAD's code.
-  if ! commits="$(kept_commits | sort -u)"; then
-    echo "campaign: cannot read the kept states' commits (is the package's Python environment active?)" >&2
-    exit 2
-  fi
-  head="$(git rev-parse HEAD)"
-  if [ -z "$commits" ] || [ "$commits" = "$head" ]; then
-    echo "$repo"
-    return
-  fi
-  if [ "$(echo "$commits" | wc -l)" -gt 1 ]; then
-    echo "campaign: the kept states name several commits ($(echo "$commits" | tr '\n' ' ')); finish or remove" \
-         "the runs of all but one" >&2
-    exit 2
-  fi
-  local tree="$HOME/sim-campaign-${commits:0:12}"
-  [ -d "$tree" ] || git worktree add --detach "$tree" "$commits" >&2
+worktree() {  # worktree COMMIT: the checkout of COMMIT the lanes run from, made once
+  local tree="$HOME/sim-campaign-${1:0:12}"
+  [ -d "$tree" ] || git -C "$repo" worktree add --detach "$tree" "$1" >&2
   echo "$tree"
+}
+
+fresh_tree=""  # set by start: the worktree of HEAD's commit then, where runs without a kept state start
+tree_for() {  # tree_for DIR: the checkout that the run whose kept states would be under DIR (an experiment's) trains in
+  local commits
+  # A failure here must stop the lane (errexit does not reach into $(...)): else the run would train other code.
+  if ! commits="$(kept_commits "$1" | sort -u)"; then
+    echo "campaign: cannot read the kept states under $1 (is the package's Python environment active?)" >&2
+    return 2
+  fi
+  if [ -z "$commits" ]; then
+    echo "$fresh_tree"
+  elif [ "$(echo "$commits" | wc -l)" -gt 1 ]; then
+    echo "campaign: the kept states under $1 name several commits ($(echo "$commits" | tr '\n' ' '))" >&2
+    return 2
+  else
+    worktree "$commits"
+  fi
 }
 
 case "${1:-}" in
@@ -150,9 +157,13 @@ case "${1:-}" in
       fi
     done
     mkdir -p "$runs_root" "$keep_root" "$state_dir"
-    tree="$(code_tree)"
-    echo "campaign: code from $tree ($(git -C "$tree" rev-parse --short HEAD)); kept state in $keep_root"
-    cd "$tree"
+    if ! kept="$(kept_commits "$keep_root" | sort | uniq -c)"; then
+      echo "campaign: cannot read the kept states' commits (is the package's Python environment active?)" >&2
+      exit 2
+    fi
+    fresh_tree="$(worktree "$(git rev-parse HEAD)")"
+    echo "campaign: kept states in $keep_root, by commit: ${kept:-none}"
+    echo "campaign: runs without a kept state start from $fresh_tree ($(git -C "$fresh_tree" rev-parse --short HEAD))"
     lane_1 > "$runs_root/lane_1.log" 2>&1 &
     echo $! > "$state_dir/lane_1.pid"
     lane_2 > "$runs_root/lane_2.log" 2>&1 &

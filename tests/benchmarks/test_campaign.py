@@ -138,6 +138,59 @@ def test_a_second_start_while_a_lane_runs_is_refused(tmp_path):
     assert not (tmp_path / "sim-runs" / "paper").exists()  # refused before anything was made
 
 
+def _functions(*names: str) -> str:
+    text = SCRIPT.read_text()
+    return "\n".join(re.search(rf"^{name}\(\) \{{.*?^\}}", text, re.M | re.S).group(0) for name in names)
+
+
+@pytest.mark.skipif(shutil.which("bash") is None or shutil.which("git") is None, reason="needs bash and git")
+def test_a_run_resumes_under_its_kept_states_commit_and_a_fresh_one_starts_under_the_start_commit(tmp_path):
+    import sys
+
+    import torch
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    for n in (1, 2):
+        (repo / "code.py").write_text(f"version = {n}\n")
+        subprocess.run([*git, "add", "code.py"], check=True)
+        subprocess.run([*git, "commit", "-q", "-m", f"v{n}"], check=True)
+    first, second = subprocess.run([*git, "log", "--format=%H"], capture_output=True, text=True,
+                                   check=True).stdout.split()[::-1]  # fmt: skip
+    keep = tmp_path / "keep"
+
+    def kept(path: str, commit: str) -> None:
+        (keep / path).mkdir(parents=True)
+        torch.save({"code": {"commit": commit}}, keep / path / "kept_state.pt")
+
+    python_dir = Path(sys.executable).parent  # the kept states are read by this environment's torch
+    env = {"PATH": f"{python_dir}:/usr/bin:/bin", "HOME": str(tmp_path)}
+    prelude = f'set -euo pipefail\nrepo="{repo}"\nkeep_root="{keep}"\nfresh_tree=FRESH\n'
+    functions = _functions("kept_commits", "worktree", "tree_for")
+
+    def tree_for(folder: str) -> subprocess.CompletedProcess:
+        command = f'{prelude}{functions}\ntree_for "{keep}/{folder}"'
+        return subprocess.run(["bash", "-c", command], env=env, capture_output=True, text=True)
+
+    assert tree_for("lifting_4-small_empty-ours").stdout.strip() == "FRESH"  # nothing kept: the start commit
+    kept("lifting_4-small_empty-ours/smooth_ego/seed_1", first)
+    kept("probes/smooth_adam/lifting_4-small_empty-ours/smooth/seed_0", second)  # the probes are not the campaign's
+    done = tree_for("lifting_4-small_empty-ours")
+    tree = Path(done.stdout.strip())
+    assert tree == tmp_path / f"sim-campaign-{first[:12]}", done.stderr
+    assert (tree / "code.py").read_text() == "version = 1\n"  # the kept state's commit, not HEAD
+    assert tree_for("pushing_4-small_empty-ours").stdout.strip() == "FRESH"
+    kept("lifting_4-small_empty-ours/smooth_ego/seed_2", second)
+    done = tree_for("lifting_4-small_empty-ours")
+    assert done.returncode == 2 and "name several commits" in done.stderr
+    command = f'{prelude}{functions}\nkept_commits "{keep}" | sort | uniq -c'
+    counts = subprocess.run(["bash", "-c", command], env=env, capture_output=True, text=True, check=True).stdout
+    assert sorted(line.split()[1] for line in counts.splitlines()) == sorted([first, second])  # probes left out
+    assert [line.split()[0] for line in counts.splitlines()] == ["1", "1"]
+
+
 @pytest.mark.skipif(shutil.which("bash") is None or shutil.which("git") is None, reason="needs bash and git")
 def test_start_refuses_when_the_kept_states_cannot_be_read(tmp_path):
     # A Python without torch cannot read the kept states' commits: start must stop there, not run HEAD's code.
