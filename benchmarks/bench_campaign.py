@@ -2,7 +2,7 @@
 of a full-budget ``lifting_4`` run at that rate, against the goal of 2; beside an older commit in the same run.
 
     python -m benchmarks.bench_campaign [--decisions 300] [--rounds 2] [--numerics portable native]
-                                        [--baseline-commit REV] [--output FILE]
+                                        [--baseline-commit REV [--side-by-side]] [--output FILE]
 
 The campaign (``benchmarks/campaign.sh``) trains ``lifting_4-small_empty-ours`` with ``smooth_ego``, one PyTorch
 thread a run and ``numerics=portable``, one run per core; ``native`` is what a run that stays on one machine costs
@@ -10,9 +10,10 @@ thread a run and ``numerics=portable``, one run per core; ``native`` is what a r
 ``marl_agents.numerics`` for ``portable``: the pins are read when the libraries load) that times ``--decisions``
 training decisions after a 40-decision warm-up (``bench_learner.training_speed``: the trainer's own loop, env,
 acting, storing, sampling and one batch-32 update every 4 decisions). With ``--baseline-commit`` the same child runs
-the code of that commit (a git worktree) in every round, alternating order, so a slow stretch of the shared machine
-hits both alike; the ratio is given per round and as the median. The core-hours assume the rate holds over the
-run's 164,000 decisions (an update's cost does not grow with the buffer).
+the code of that commit (a git worktree) in every round, alternating order, or with ``--side-by-side`` at the same
+time as the current one, each on a core of its own (as the campaign's two lanes train), so that a slow stretch of
+the shared machine hits both alike; the ratio is given per round and as the median. The core-hours assume the rate
+holds over the run's 164,000 decisions (an update's cost does not grow with the buffer).
 """
 
 from __future__ import annotations
@@ -45,20 +46,35 @@ def _child_code(decisions: int, numerics: str) -> str:
     )
 
 
-def measure(tree: Path, decisions: int, numerics: str) -> dict:
-    """One child's figures: decisions per second and ms per decision by the trainer's sections."""
+def _start(tree: Path, decisions: int, numerics: str) -> subprocess.Popen:
     command = [sys.executable, "-c", _child_code(decisions, numerics)]
     if numerics == "portable":
         command = [sys.executable, "-m", "marl_agents.numerics", *command]
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    done = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"the measurement in {tree} failed:\n{done.stderr[-2000:]}")
-    line = next(line for line in done.stdout.splitlines() if line.startswith("RESULT "))
+    return subprocess.Popen(command, cwd=tree, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _finish(child: subprocess.Popen, tree: Path) -> dict:
+    stdout, stderr = child.communicate()
+    if child.returncode != 0:
+        raise RuntimeError(f"the measurement in {tree} failed:\n{stderr[-2000:]}")
+    line = next(line for line in stdout.splitlines() if line.startswith("RESULT "))
     row = json.loads(line.removeprefix("RESULT "))
     rate = row["decisions_per_s"]
     return {"decisions_per_s": rate, "core_hours_full_budget": FULL_BUDGET_DECISIONS / rate / 3600,
             "ms_per_decision": row["ms_per_decision"]}  # fmt: skip
+
+
+def measure(tree: Path, decisions: int, numerics: str) -> dict:
+    """One child's figures: decisions per second and ms per decision by the trainer's sections."""
+    return _finish(_start(tree, decisions, numerics), tree)
+
+
+def measure_side_by_side(trees: Sequence[Path], decisions: int, numerics: str) -> list[dict]:
+    """One child per tree, all at once (one core each, as the campaign's two lanes train): a slow stretch of the
+    shared machine then hits them together, and their ratio holds where sequential children drift apart."""
+    children = [_start(tree, decisions, numerics) for tree in trees]
+    return [_finish(child, tree) for child, tree in zip(children, trees, strict=True)]
 
 
 @contextlib.contextmanager
@@ -72,7 +88,13 @@ def _tree(commit: str | None):
         yield tree
 
 
-def run(decisions: int, rounds: int, numerics: Sequence[str], baseline_commit: str | None) -> dict:
+def _report(r: int, rounds: int, code: str, mode: str, row: dict) -> None:
+    print(f"round {r + 1}/{rounds} {code} {mode}: {row['decisions_per_s']:.2f} decisions/s, "
+          f"{row['core_hours_full_budget']:.2f} core-hours a full-budget run", file=sys.stderr, flush=True)  # fmt: skip
+
+
+def run(decisions: int, rounds: int, numerics: Sequence[str], baseline_commit: str | None,
+        side_by_side: bool = False) -> dict:  # fmt: skip
     from marl_agents.provenance import cpu_model, git_commit
 
     here = Path(__file__).resolve().parents[1]
@@ -81,15 +103,17 @@ def run(decisions: int, rounds: int, numerics: Sequence[str], baseline_commit: s
         keys = [(code, mode) for mode in numerics for code in trees]
         samples: dict[str, list[dict]] = {f"{code} {mode}": [] for code, mode in keys}
         for r in range(rounds):
+            if side_by_side:
+                for mode in numerics if r % 2 == 0 else reversed(numerics):
+                    rows = measure_side_by_side(list(trees.values()), decisions, mode)
+                    for code, row in zip(trees, rows, strict=True):
+                        samples[f"{code} {mode}"].append(row)
+                        _report(r, rounds, code, mode, row)
+                continue
             for code, mode in keys if r % 2 == 0 else reversed(keys):
                 row = measure(trees[code], decisions, mode)
                 samples[f"{code} {mode}"].append(row)
-                print(
-                    f"round {r + 1}/{rounds} {code} {mode}: {row['decisions_per_s']:.2f} decisions/s, "
-                    f"{row['core_hours_full_budget']:.2f} core-hours a full-budget run",
-                    file=sys.stderr,
-                    flush=True,
-                )
+                _report(r, rounds, code, mode, row)
     median = {
         key: {
             "decisions_per_s": statistics.median(s["decisions_per_s"] for s in rows),
@@ -102,7 +126,8 @@ def run(decisions: int, rounds: int, numerics: Sequence[str], baseline_commit: s
     }
     result = {"cpu": cpu_model(), "code": git_commit(), "baseline_commit": baseline_commit, "experiment": EXPERIMENT,
               "network": NETWORK, "torch_threads": 1, "numerics": list(numerics), "decisions": decisions,
-              "rounds": rounds, "core_hours_goal": CORE_HOURS_GOAL, "median": median, "samples": samples}  # fmt: skip
+              "rounds": rounds, "side_by_side": side_by_side, "core_hours_goal": CORE_HOURS_GOAL, "median": median,
+              "samples": samples}  # fmt: skip
     if baseline_commit is not None:
         result["current_over_baseline"] = {}
         for mode in numerics:
@@ -142,12 +167,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--numerics", nargs="+", choices=("portable", "native"), default=["portable", "native"],
                         help="the numerics to time (the campaign's: portable)")  # fmt: skip
     parser.add_argument("--baseline-commit", metavar="REV", help="also time this commit's code (a git worktree)")
+    parser.add_argument("--side-by-side", action="store_true",
+                        help="run the current and the baseline child at once, one core each, as the campaign's lanes "
+                        "train (the ratio then survives the shared machine's drift)")  # fmt: skip
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT)
     args = parser.parse_args(argv)
     for name in ("decisions", "rounds"):
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be at least 1, got {getattr(args, name)}")
-    result = run(args.decisions, args.rounds, args.numerics, args.baseline_commit)
+    if args.side_by_side and not args.baseline_commit:
+        parser.error("--side-by-side needs --baseline-commit: it runs the current code beside that commit's")
+    result = run(args.decisions, args.rounds, args.numerics, args.baseline_commit, args.side_by_side)
     print(format_table(result))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(result, indent=1) + "\n")

@@ -36,12 +36,12 @@ def test_the_campaign_configuration_is_timed_in_a_portable_child(tmp_path):
 @pytest.mark.slow
 def test_an_older_commit_is_timed_beside_in_every_round(tmp_path):
     out = tmp_path / "campaign.json"
-    argv = ["--decisions", "4", "--rounds", "1", "--numerics", "portable", "--baseline-commit", "HEAD", "--output",
-            str(out)]  # fmt: skip
+    argv = ["--decisions", "4", "--rounds", "1", "--numerics", "portable", "--baseline-commit", "HEAD",
+            "--side-by-side", "--output", str(out)]  # fmt: skip
     assert bench_campaign.main(argv) == 0
     result = json.loads(out.read_text())
     _check_rows(result)
-    assert set(result["samples"]) == {"current portable", "baseline portable"}
+    assert result["side_by_side"] and set(result["samples"]) == {"current portable", "baseline portable"}
     (ratio,) = result["current_over_baseline"]["portable"]["per_round"]
     current, baseline = result["samples"]["current portable"][0], result["samples"]["baseline portable"][0]
     assert ratio == pytest.approx(current["decisions_per_s"] / baseline["decisions_per_s"])
@@ -52,3 +52,9 @@ def test_counts_below_one_are_refused(capsys):
     with pytest.raises(SystemExit):
         bench_campaign.main(["--decisions", "0"])
     assert "--decisions must be at least 1, got 0" in capsys.readouterr().err
+
+
+def test_side_by_side_needs_a_baseline(capsys):
+    with pytest.raises(SystemExit):
+        bench_campaign.main(["--side-by-side"])
+    assert "--side-by-side needs --baseline-commit" in capsys.readouterr().err
