@@ -8,10 +8,10 @@ buffer of 2000 transitions grew it by about 150 KB per transition where the comp
 
 The opposite problem costs time: a batch-32 update allocates and frees activations of a few MB each (32 x 16 x 48
 x 48 floats: 4.7 MB), above glibc's threshold for serving an allocation by its own ``mmap``. Each such allocation
-then comes back from the kernel as fresh pages, zeroed on first touch: about three times the page faults of the
-whole update, a tenth to a sixth of a training decision's time on one core (``benchmarks.bench_learner``). With
-``keep_freed_memory`` allocations up to 32 MB come from the heap and freed space stays there for the next pass;
-``trim_heap`` still returns it every few hundred steps. Neither changes a computed number.
+then comes back from the kernel as fresh pages, zeroed on first touch: 7,363 page faults a portable ``smooth_ego``
+update (``benchmarks.bench_campaign`` times what that costs a run). With ``keep_freed_memory`` allocations up to
+32 MB come from the heap and freed space stays there for the next pass (0.1 faults an update); ``trim_heap`` still
+returns it every few hundred steps. Neither changes a computed number.
 """
 
 from __future__ import annotations
