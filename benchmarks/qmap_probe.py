@@ -13,6 +13,11 @@ states are common). For each state of a ready robot it asks two questions the re
   floor's median, in standard deviations of the floor; a maximum of noise is above 0 too, so compare it with an
   untrained network's, ``--untrained``) is well above the untrained network's.
 
+A pushing team (one move channel, no lift) has no carrying state; it is asked the second question on its move
+channel instead (**push contrast**: a pusher earns its partial reward by driving into objects, so a network that has
+learnt to push peaks channel 0 at and just around the objects), and its states are collected by a random policy that
+drives at a visible object half the time.
+
 It also reports where the greedy action goes (its channel and its distance from the robot). An untrained network's
 rank correlation is about 0; a collapsed team's dithering (short greedy moves, many lifts) shows in the greedy
 columns.
@@ -62,13 +67,15 @@ class SourceSummary:
     empty_states: int
     carry_rank_correlation: float  # channel 0 against minus the receptacle distance, carrying states
     empty_rank_correlation: float  # the same on states without a carried object (no partial reward there)
-    lift_object_contrast: float  # channel 1's peak at each object against the floor (lift_contrast)
+    lift_object_contrast: float  # channel 1's peak at each object against the floor (lift_contrast); lifting teams
+    push_object_contrast: float  # the same on channel 0, for teams without a lift channel (pushers); else nan
     greedy_lift_fraction: float  # greedy actions on channel 1
     greedy_distance_px: float  # median distance of the greedy target from the robot, pixels (96 per metre)
 
 
 def collect_states(config, decisions: int, seed: int) -> list[ProbeState]:
-    """``decisions`` ready-robot states of ``config``'s experiment under a seeded random policy that lifts often."""
+    """``decisions`` ready-robot states of ``config``'s experiment under a seeded random policy that lifts (or, in
+    a team without a lift, drives) at a visible object half the time."""
     from marl_agents.trainer import make_env
 
     env = make_env(config)
@@ -83,10 +90,12 @@ def collect_states(config, decisions: int, seed: int) -> list[ProbeState]:
         for agent in env.agents:
             if infos[agent]["ready"]:
                 obs = np.asarray(observations[agent], dtype=np.float32)
-                carrying = bool(obs[agents_channel, CENTRE, CENTRE] > CARRYING)
+                n = env.action_space(agent).n
+                # Only a robot with a lift channel can carry: a pusher's own pixel is 1.0 without carrying anything.
+                carrying = bool(n > obs[overhead].size and obs[agents_channel, CENTRE, CENTRE] > CARRYING)
                 if (obs[overhead] == FLOOR).any():
                     states.append(ProbeState(agent, obs.copy(), carrying))
-                actions[agent] = _collecting_action(obs, overhead, carrying, env.action_space(agent).n, rng)
+                actions[agent] = _collecting_action(obs, overhead, carrying, n, rng)
         observations, _, terminations, truncations, infos = env.step(actions)
         if not env.agents or all(terminations.values()) or all(truncations.values()):
             episode += 1
@@ -98,11 +107,13 @@ def collect_states(config, decisions: int, seed: int) -> list[ProbeState]:
 def _collecting_action(obs: np.ndarray, overhead: int, carrying: bool, n: int, rng: np.random.Generator) -> int:
     """Uniform over the action map, except that a robot that carries nothing lifts at a visible object half the time:
     a uniform policy alone seldom carries (about 4 objects per 1000 decisions), and carrying states are half of
-    what the probe asks about."""
+    what the probe asks about. A robot without a lift channel drives at a visible object half the time instead (the
+    states where a pusher pushes)."""
     size = obs.shape[-1]
     objects = np.flatnonzero(obs[overhead] == OBJECT)
     if not carrying and objects.size and rng.random() < 0.5:
-        return size * size + int(rng.choice(objects))  # channel 1 (lift) at that pixel
+        target = int(rng.choice(objects))
+        return size * size + target if n > size * size else target  # channel 1 (lift) or 0 (move) at that pixel
     return int(rng.integers(n))
 
 
@@ -169,8 +180,9 @@ def state_answers(q: np.ndarray, state: np.ndarray, names: Sequence[str]) -> dic
     distance = state[list(names).index("receptacle_distance")]
     floor, objects = overhead == FLOOR, overhead == OBJECT
     answers = {"rank_correlation": _rank_correlation(q[0][floor], -distance[floor])}
-    if q.shape[0] > 1 and objects.any():
-        answers["lift_contrast"] = lift_contrast(q[1], floor, objects)
+    if objects.any():  # the channel that acts on objects: the lift, or a pusher's only (move) channel
+        key = "lift_contrast" if q.shape[0] > 1 else "push_contrast"
+        answers[key] = lift_contrast(q[1 if q.shape[0] > 1 else 0], floor, objects)
     channel, row, col = np.unravel_index(int(q.argmax()), q.shape)
     answers["greedy_lift"] = float(channel == 1)
     answers["greedy_distance_px"] = float(np.hypot(row - CENTRE, col - CENTRE))
@@ -210,6 +222,7 @@ def probe(source: str, loaded: tuple, states: Sequence[ProbeState]) -> tuple[Sou
         carry_rank_correlation=median("rank_correlation", True),
         empty_rank_correlation=median("rank_correlation", False),
         lift_object_contrast=median("lift_contrast", False),
+        push_object_contrast=median("push_contrast", False),
         greedy_lift_fraction=float(np.mean([a["greedy_lift"] for a in per_state])),
         greedy_distance_px=median("greedy_distance_px", None),
     )  # fmt: skip
@@ -218,24 +231,26 @@ def probe(source: str, loaded: tuple, states: Sequence[ProbeState]) -> tuple[Sou
 
 def pictures(states: Sequence[ProbeState], qs_by_source: dict[str, np.ndarray], names: Sequence[str], path: Path,
              per_kind: int = 2) -> None:  # fmt: skip
-    """A grid: for ``per_kind`` carrying and empty states, the overhead map, then each source's channels 0 and 1."""
+    """A grid: for ``per_kind`` carrying and empty states, the overhead map, then each source's channels 0 and 1 (a
+    pusher's only channel, 0, once)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     chosen = [i for i, s in enumerate(states) if s.carrying][:per_kind]
-    chosen += [i for i, s in enumerate(states) if not s.carrying][:per_kind]
-    columns = 1 + 2 * len(qs_by_source)
+    chosen += [i for i, s in enumerate(states) if not s.carrying][: 2 * per_kind - len(chosen)]  # pushers: all empty
+    channels = min(2, next(iter(qs_by_source.values())).shape[1])  # every source is of one experiment
+    columns = 1 + channels * len(qs_by_source)
     fig, axes = plt.subplots(len(chosen), columns, figsize=(1.8 * columns, 1.9 * len(chosen)), squeeze=False)
     overhead = list(names).index("overhead")
     for r, i in enumerate(chosen):
         axes[r][0].imshow(states[i].state[overhead], cmap="gray", vmin=0, vmax=1)
         axes[r][0].set_title("carrying" if states[i].carrying else "not carrying", fontsize=7)
         for k, (name, qs) in enumerate(qs_by_source.items()):
-            for c in range(2):
-                ax = axes[r][1 + 2 * k + c]
-                ax.imshow(qs[i][min(c, qs.shape[1] - 1)], cmap="viridis")
+            for c in range(channels):
+                ax = axes[r][1 + channels * k + c]
+                ax.imshow(qs[i][c], cmap="viridis")
                 if r == 0:
                     ax.set_title(f"{Path(name).name}\nchannel {c}", fontsize=6)
     for ax in axes.flat:
@@ -293,14 +308,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     states = collect_states(config, args.decisions, args.seed)
     summaries, qs_by_source = [], {}
     print("| source | step | carrying / empty states | carry rank corr. | empty rank corr. | lift contrast "
-          "| greedy lifts | greedy distance (px) |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
+          "| push contrast | greedy lifts | greedy distance (px) |\n|---|---|---|---|---|---|---|---|---|")  # fmt: skip
     for source, source_loaded in loaded.items():
         summary, qs = probe(source, source_loaded, states)
         summaries.append(summary)
         qs_by_source[source] = qs
         print(f"| {source} | {summary.step} | {summary.carrying_states} / {summary.empty_states} "
               f"| {summary.carry_rank_correlation:.2f} | {summary.empty_rank_correlation:.2f} "
-              f"| {summary.lift_object_contrast:.2f} | {summary.greedy_lift_fraction:.0%} "
+              f"| {summary.lift_object_contrast:.2f} | {summary.push_object_contrast:.2f} "
+              f"| {summary.greedy_lift_fraction:.0%} "
               f"| {summary.greedy_distance_px:.1f} |", flush=True)  # fmt: skip
     if args.pictures:
         pictures(states, qs_by_source, names, args.pictures)

@@ -51,3 +51,27 @@ def test_bad_sources_are_refused_in_one_line(tmp_path, capsys):
     assert qp.main([TRUNK24, "--untrained", "smoth"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "neither a kept-state folder" in err[0] and "unknown network 'smoth'" in err[1]
+
+
+def test_a_pushers_single_move_channel_is_asked_the_object_question():
+    state = _state()
+    rng = np.random.default_rng(0)
+    learnt = rng.normal(0, 0.1, (1, 96, 96))
+    learnt[0, 18:24, 58:64] += 3.0  # a pusher values driving into the object
+    answers = qp.state_answers(learnt, state, NAMES)
+    assert "lift_contrast" not in answers and answers["push_contrast"] > 10
+    assert qp.state_answers(rng.normal(0, 1, (1, 96, 96)), state, NAMES)["push_contrast"] < 4
+    assert answers["greedy_lift"] == 0.0
+
+
+def test_a_pushing_teams_states_are_collected_without_lifts_and_never_carrying():
+    from marl_agents.config import train_config
+
+    states = qp.collect_states(train_config("pushing_4-small_empty-ours"), decisions=8, seed=3)
+    assert len(states) == 8 and not any(s.carrying for s in states)
+    # the collecting policy drives at a visible object (channel 0: a pusher has no other) half the time
+    rng = np.random.default_rng(0)
+    actions = [qp._collecting_action(_state(), 0, False, 96 * 96, rng) for _ in range(200)]
+    assert max(actions) < 96 * 96
+    at_object = sum(_state()[0].flat[a] == qp.OBJECT for a in actions)
+    assert 70 < at_object < 130
