@@ -7,7 +7,9 @@ few there are and what they pay (docs/reproduction.md's probes).
     python -m benchmarks.replay_composition RUN_DIR_OR_CHECKPOINT [--json F]
 
 A state carries when its ``agents`` channel is 1.0 at the robot's own pixel (0.5: a lifting robot that carries
-nothing). Rewards of at least 0.9 are deliveries (the success reward is 1, and the partial and penalty terms of
+nothing); a robot type without a lift channel (pushers: their own pixel is always 1.0) never carries. The median
+distance of the chosen targets from the robot tells a team that dithers (short moves, which seldom push, lift or
+collide) from one that drives. Rewards of at least 0.9 are deliveries (the success reward is 1, and the partial and penalty terms of
 one action rarely reach 0.1); rewards at most -0.9 hold a robot collision (-1).
 """
 
@@ -38,29 +40,35 @@ def composition(checkpoint: Path) -> dict[str, dict]:
     if "agents" not in channel_names:
         raise CheckpointError(f"{checkpoint}'s experiment has no agents channel (channels {channel_names})")
     agents_channel = channel_names.index("agents")
+    size = env.observation_space(env.possible_agents[0]).shape[-1]
+    lifts = {env.agent_type(a): env.action_space(a).n > size * size for a in env.possible_agents}
     out = {}
     for kind, exported in payload["buffers"].items():
-        counted = count(exported, agents_channel)
+        counted = count(exported, agents_channel, can_carry=lifts.get(kind, True))
         if counted is not None:
             out[kind] = {"step": int(payload["step"]), **counted}
     return out
 
 
-def count(exported: dict, agents_channel: int) -> dict | None:
+def count(exported: dict, agents_channel: int, can_carry: bool = True) -> dict | None:
     """One exported buffer (``marl_agents.replay.export_buffer``): its transitions, and for carrying and empty states
-    their count, lift / drop share, mean reward, positive rewards, deliveries and robot collisions."""
+    their count, lift / drop share, mean reward, positive rewards, deliveries, robot collisions and the median
+    distance of the chosen target from the robot (pixels); ``can_carry`` False (a type without a lift): all empty."""
     from marl_agents.replay import exported_chunks
 
-    carrying, channels, rewards = [], [], []
+    carrying, channels, rewards, distances = [], [], [], []
     for chunk in exported_chunks(exported):
         states = chunk["observation"]
         size = states.shape[-1]
-        carrying.append(states[:, agents_channel, CENTRE, CENTRE].float().numpy() > CARRYING)
+        flag = states[:, agents_channel, CENTRE, CENTRE].float().numpy() > CARRYING
+        carrying.append(flag & can_carry)
         channels.append((chunk["action"] // (size * size)).numpy())
+        row, col = np.divmod((chunk["action"] % (size * size)).numpy(), size)
+        distances.append(np.hypot(row - CENTRE, col - CENTRE))
         rewards.append(chunk["next.reward"].reshape(-1).numpy())
     if not carrying:
         return None
-    carrying_all, channel_all, reward_all = map(np.concatenate, (carrying, channels, rewards))
+    carrying_all, channel_all, reward_all, distance_all = map(np.concatenate, (carrying, channels, rewards, distances))
     out: dict = {"transitions": int(carrying_all.size)}
     for name, mask in (("carrying", carrying_all), ("empty", ~carrying_all)):
         r = reward_all[mask]
@@ -70,6 +78,7 @@ def count(exported: dict, agents_channel: int) -> dict | None:
             "reward_mean": float(r.mean()) if r.size else float("nan"),
             "positive": int((r > 0.01).sum()), "deliveries": int((r >= 0.9).sum()),
             "robot_collisions": int((r <= -0.9).sum()),
+            "target_distance_px": float(np.median(distance_all[mask])) if mask.any() else float("nan"),
         }  # fmt: skip
     return out
 
@@ -89,13 +98,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"replay_composition: {exc}", file=sys.stderr)
         return 2
     print("| type | decision | states | of them | transitions | lift / drop share | mean reward | positive | "
-          "deliveries | robot collisions |\n|---|---|---|---|---|---|---|---|---|---|")  # fmt: skip
+          "deliveries | robot collisions | target distance (px) |\n|---|---|---|---|---|---|---|---|---|---|---|")  # fmt: skip
     for kind, c in result.items():
         for name in ("carrying", "empty"):
             g = c[name]
             print(f"| {kind} | {c['step']} | {c['transitions']} | {name} | {g['transitions']} "
                   f"| {g['lift_or_drop_share']:.0%} | {g['reward_mean']:.3f} | {g['positive']} | {g['deliveries']} "
-                  f"| {g['robot_collisions']} |")  # fmt: skip
+                  f"| {g['robot_collisions']} | {g['target_distance_px']:.1f} |")  # fmt: skip
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     return 0
