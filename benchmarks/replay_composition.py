@@ -7,10 +7,10 @@ few there are and what they pay (docs/reproduction.md's probes).
     python -m benchmarks.replay_composition RUN_DIR_OR_CHECKPOINT [--json F]
 
 A state carries when its ``agents`` channel is 1.0 at the robot's own pixel (0.5: a lifting robot that carries
-nothing); a robot type without a lift channel (pushers: their own pixel is always 1.0) never carries. The median
-distance of the chosen targets from the robot tells a team that dithers (short moves, which seldom push, lift or
-collide) from one that drives. Rewards of at least 0.9 are deliveries (the success reward is 1, and the partial and penalty terms of
-one action rarely reach 0.1); rewards at most -0.9 hold a robot collision (-1).
+nothing); a robot type without a lift channel (pushers: their own pixel is always 1.0) never carries. Rewards of at
+least 0.9 are deliveries (the success reward is 1, and the partial and penalty terms of one action rarely reach
+0.1); rewards at most -0.9 hold a robot collision (-1). The median distance of the chosen targets from the robot
+tells a team that dithers (short moves, which seldom push, lift or collide) from one that drives.
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"replay_composition: {exc}", file=sys.stderr)
         return 2
     print("| type | decision | states | of them | transitions | lift / drop share | mean reward | positive | "
-          "deliveries | robot collisions | target distance (px) |\n|---|---|---|---|---|---|---|---|---|---|---|")  # fmt: skip
+          "deliveries | robot collisions | target distance (px) |\n" + "|---" * 11 + "|")  # fmt: skip
     for kind, c in result.items():
         for name in ("carrying", "empty"):
             g = c[name]

@@ -26,7 +26,8 @@ def test_an_exported_buffer_is_counted_by_carrying_state_channel_and_reward():
     assert got["transitions"] == 5
     assert got["carrying"] == {"transitions": 3, "lift_or_drop_share": pytest.approx(2 / 3),
                                "reward_mean": pytest.approx(0.5 / 3), "positive": 2, "deliveries": 1,
-                               "robot_collisions": 1, "target_distance_px": pytest.approx(np.hypot(48, 31))}  # fmt: skip
+                               "robot_collisions": 1,
+                               "target_distance_px": pytest.approx(np.hypot(48, 31))}  # fmt: skip
     assert got["empty"]["transitions"] == 2 and got["empty"]["robot_collisions"] == 1
     assert got["empty"]["lift_or_drop_share"] == 0.5 and got["empty"]["positive"] == 0
 
