@@ -9,6 +9,11 @@ checkpointed replay buffer, with the carrying channel-0 transitions' fifth held 
 - the median rank correlation, over the held-out states, of the move channel's map with minus the receptacle
   distance (the ``qmap_probe`` measure: near 1 when the network has the carry's structure).
 
+A pushing run's buffer (robots without a lift: one move channel) holds no carrying state; there the held-out fifth
+is of the **pushes**, the moves whose reward is not a sum of penalties alone (an object's distance changed or it
+was delivered), and only the first score applies: can the network tell, before it acts, which move pushes an object
+nearer the receptacle and which pushes it away?
+
     python -m benchmarks.reward_fit RUN_DIR_OR_CHECKPOINT --networks smooth smooth_ego [--steps 2400] [--every 600]
 
 Batches of 32 are drawn uniformly from the training transitions, as the replay does. One torch thread.
@@ -28,6 +33,30 @@ import numpy as np
 from sim_env.cli import bounded_int
 
 CARRYING, CENTRE, FLOOR = 0.75, 48, 1 / 8
+PENALTIES_ONLY = (0.0, -0.25, -1.0, -1.25)  # no collision, an obstacle's, a robot's, both: a move that moved nothing
+
+
+def buffer_kind(checkpoint: Path) -> tuple[str, int]:
+    """(robot type, its action channels) whose buffer the probe fits: lifting where the team has lifters, else the
+    team's only type (a pushing team's)."""
+    from marl_agents.checkpoint import CheckpointError, load_checked
+    from marl_agents.config import from_dict
+    from marl_agents.trainer import make_env
+
+    payload = load_checked(checkpoint, kind="train")
+    kinds = list(payload["buffers"])
+    if "lifting" in kinds:
+        kind = "lifting"
+    elif len(kinds) == 1:
+        kind = kinds[0]
+    else:
+        raise CheckpointError(f"{checkpoint} holds buffers of {', '.join(kinds)} and none of lifting robots")
+    env = make_env(from_dict(payload["config"]))
+    agent = next(a for a in env.possible_agents if env.agent_type(a) == kind)
+    size = env.observation_space(agent).shape[-1]
+    channels = int(env.action_space(agent).n // (size * size))
+    env.close()
+    return kind, channels
 
 
 def load_buffer(checkpoint: Path, kind: str = "lifting"):
@@ -50,26 +79,36 @@ def load_buffer(checkpoint: Path, kind: str = "lifting"):
     return states, actions, rewards, names
 
 
-def fit(states, actions, rewards, names, network: str, steps: int, every: int, seed: int = 0) -> list[dict]:
-    """Fit a fresh ``network`` to the one-step rewards; the held-out scores every ``every`` steps and at the end."""
+def held_out_pool(states, actions, rewards, names, channels: int) -> tuple[np.ndarray, str]:
+    """The transitions a fifth of which is held out, and their name: a lifter's carrying moves, a pusher's pushes."""
+    size = states.shape[-1]
+    if channels == 1:
+        moved = ~np.isclose(rewards.numpy()[:, None], np.array(PENALTIES_ONLY)[None], atol=1e-6).any(axis=1)
+        return np.flatnonzero(moved), "pushes"
+    carrying = states[:, names.index("agents"), CENTRE, CENTRE] > CARRYING
+    return np.flatnonzero((carrying & (actions // (size * size) == 0)).numpy()), "carrying moves"
+
+
+def fit(states, actions, rewards, names, network: str, steps: int, every: int, seed: int = 0,
+        channels: int = 2) -> list[dict]:  # fmt: skip
+    """Fit a fresh ``network`` (``channels`` action channels: 2 for a lifter, 1 for a pusher) to the one-step
+    rewards; the held-out scores every ``every`` steps and at the end."""
     import torch
     import torch.nn.functional as F  # noqa: N812
     from scipy.stats import spearmanr
 
     from marl_agents.networks import build_network
 
-    size = states.shape[-1]
-    agents, distance, overhead = names.index("agents"), names.index("receptacle_distance"), names.index("overhead")
-    carrying = states[:, agents, CENTRE, CENTRE] > CARRYING
-    carrying_moves = np.flatnonzero((carrying & (actions // (size * size) == 0)).numpy())
-    if len(carrying_moves) < 5:
-        raise ValueError(f"the buffer holds {len(carrying_moves)} carrying moves; at least 5 are needed to hold out")
+    distance, overhead = names.index("receptacle_distance"), names.index("overhead")
+    pool, what = held_out_pool(states, actions, rewards, names, channels)
+    if len(pool) < 5:
+        raise ValueError(f"the buffer holds {len(pool)} {what}; at least 5 are needed to hold out")
     rng = np.random.default_rng(seed)
-    rng.shuffle(carrying_moves)
-    test = np.sort(carrying_moves[: max(1, len(carrying_moves) // 5)])
+    rng.shuffle(pool)
+    test = np.sort(pool[: max(1, len(pool) // 5)])
     train = np.setdiff1d(np.arange(len(actions)), test)
     torch.manual_seed(seed)
-    net = build_network(network, states.shape[1], 2)  # a lifting robot: move, lift / drop
+    net = build_network(network, states.shape[1], channels)  # a lifter: move, lift / drop; a pusher: move
     optimizer = torch.optim.SGD(net.parameters(), lr=0.01, momentum=0.9, weight_decay=1e-4)  # the paper's
     scores, start = [], time.perf_counter()
 
@@ -78,17 +117,21 @@ def fit(states, actions, rewards, names, network: str, steps: int, every: int, s
         with torch.no_grad():
             q = net(states[test])
         predicted = q.flatten(1).gather(1, actions[test][:, None]).squeeze(1).numpy()
-        floor = (states[test, overhead] == FLOOR).numpy()
-        maps = [spearmanr(q[i, 0].numpy()[floor[i]], -states[j, distance].numpy()[floor[i]]).statistic
-                for i, j in enumerate(test)]  # fmt: skip
+        carry_map = float("nan")  # a pusher carries nothing: no carry structure to look for
+        if channels > 1:
+            floor = (states[test, overhead] == FLOOR).numpy()
+            carry_map = float(np.nanmedian([spearmanr(q[i, 0].numpy()[floor[i]],
+                                                      -states[j, distance].numpy()[floor[i]]).statistic
+                                            for i, j in enumerate(test)]))  # fmt: skip
         scores.append({"network": network, "step": step, "seconds": round(time.perf_counter() - start, 1),
                        "held_out": len(test),
+                       "held_out_kind": what,
                        "reward_correlation": float(np.corrcoef(predicted, rewards[test].numpy())[0, 1]),
-                       "carry_rank_correlation": float(np.nanmedian(maps))})  # fmt: skip
+                       "carry_rank_correlation": carry_map})  # fmt: skip
         last = scores[-1]
-        print(f"{network} step {step}: held-out {len(test)} carrying moves, corr(Q(s,a), r) "
-              f"{last['reward_correlation']:.2f}, carry rank correlation {last['carry_rank_correlation']:.2f} "
-              f"({last['seconds']:.0f} s)", flush=True)  # fmt: skip
+        carry = f", carry rank correlation {last['carry_rank_correlation']:.2f}" if channels > 1 else ""
+        print(f"{network} step {step}: held-out {len(test)} {what}, corr(Q(s,a), r) "
+              f"{last['reward_correlation']:.2f}{carry} ({last['seconds']:.0f} s)", flush=True)  # fmt: skip
 
     for step in range(1, steps + 1):
         net.train()
@@ -123,12 +166,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     path = args.source / "checkpoint.pt" if args.source.is_dir() else args.source
     try:
-        data = load_buffer(path)
+        kind, channels = buffer_kind(path)
+        data = load_buffer(path, kind)
     except (CheckpointError, KeyError, ValueError) as exc:
         print(f"reward_fit: {exc}", file=sys.stderr)
         return 2
     try:
-        results = [s for n in args.networks for s in fit(*data, n, args.steps, args.every)]
+        results = [s for n in args.networks for s in fit(*data, n, args.steps, args.every, channels=channels)]
     except ValueError as exc:
         print(f"reward_fit: {exc}", file=sys.stderr)
         return 2

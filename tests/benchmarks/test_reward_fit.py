@@ -35,3 +35,16 @@ def test_too_few_carrying_moves_and_unknown_networks_are_refused(tmp_path, capsy
     assert rf.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "unknown network 'smoth'" in err and "no checkpoint at" in err
+
+
+def test_a_pushers_buffer_holds_out_its_pushes_and_fits_one_channel():
+    states, actions, rewards, names = _buffer(n=40, carrying=0)
+    states[:, 1, 48, 48] = 1.0  # a pusher's own pixel, which is not a carried object
+    rewards[:] = torch.tensor([0.0, -0.25, -1.0, -1.25] * 10)  # penalties alone: nothing moved
+    rewards[::2] = torch.linspace(-0.9, 1.0, 20)  # -0.9, -0.8, ..., 1.0: nineteen pushes, and a 0 (index 18)
+    pool, what = rf.held_out_pool(states, actions, rewards, names, channels=1)
+    assert what == "pushes" and list(pool) == [i for i in range(0, 40, 2) if i != 18]
+    scores = rf.fit(states, actions, rewards, names, "fast", steps=2, every=2, channels=1)
+    assert scores[0]["held_out"] == 3 and scores[0]["held_out_kind"] == "pushes"
+    assert -1 <= scores[0]["reward_correlation"] <= 1
+    assert scores[0]["carry_rank_correlation"] != scores[0]["carry_rank_correlation"]  # nan: no carry to score
