@@ -6,10 +6,13 @@
 # Two lanes run side by side, one process each with one PyTorch thread, one per core:
 #   lane 1: lifting_4-small_empty-ours seed 0, the communication study's rescue_4-small_empty-ours runs (seeds 0
 #           to 2 over the paper's perfect channel and over a radio that drops half the messages), lifting ours
-#           seeds 1 and 2, lifting ours over that lossy radio, then pushing_4-small_empty-ours;
+#           seeds 1 and 2, lifting ours over that lossy radio, pushing_4-small_empty-ours seed 0 (started early, the
+#           pushing probe), lifting ours seeds 3 and 4, then pushing ours seeds 1 and 2;
 #   lane 2: lifting_4-small_empty-base seed 0, the study's rescue_4-small_empty-base runs (seeds 0 to 2: the line a
-#           team without communication sets), lifting base seeds 1 and 2, then pushing_4-small_empty-base;
-# seed-major (seeds 0..2 of both first), so every method advances together. The lanes never share an experiment, so
+#           team without communication sets), lifting base seeds 1 to 4, then pushing_4-small_empty-base seeds 0
+#           to 2;
+# seed-major (seeds 0..2 of both first), so every method advances together, and the lifting row's five seeds before
+# the pushing row's (pushing seed 0 had not learnt by 120,000 of its 240,000 decisions: docs/reproduction.md). The lanes never share an experiment, so
 # never a run folder. The study's runs (docs/communication.md) keep roots of their own (RUNS_ROOT/radio/<radio>,
 # benchmarks/runs/radio/<radio>, benchmarks/results/communication/trained/<radio>): the suite refuses a result of
 # another method in place of the one asked for, and the tables never pool them with the paper's.
@@ -38,7 +41,9 @@ radio_results="$repo/benchmarks/results/communication/trained"
 take_over=()
 state_dir="$HOME/sim-runs"
 network=smooth_ego
-seeds=3
+seeds=3  # the communication study's, a radio
+lifting_seeds=5
+pushing_seeds=3
 
 run() {  # run NETWORK EXPERIMENT --seeds N
   local net="$1" tree
@@ -87,12 +92,16 @@ lane_1() {
   keep_radio_policies perfect
   radio_run drop0.5 fast rescue_4-small_empty-ours --seeds "$seeds" "$lossy"
   keep_radio_policies drop0.5
-  for s in $(seq 2 "$seeds"); do
+  for s in 2 3; do  # --seeds N: seeds 0 to N-1, the finished ones skipped
     run "$network" lifting_4-small_empty-ours --seeds "$s"
   done
   radio_run drop0.5 "$network" lifting_4-small_empty-ours --seeds 1 "$lossy"
   keep_radio_policies drop0.5
-  for s in $(seq 1 "$seeds"); do
+  run "$network" pushing_4-small_empty-ours --seeds 1
+  for s in $(seq 4 "$lifting_seeds"); do
+    run "$network" lifting_4-small_empty-ours --seeds "$s"
+  done
+  for s in $(seq 2 "$pushing_seeds"); do
     run "$network" pushing_4-small_empty-ours --seeds "$s"
   done
 }
@@ -101,10 +110,10 @@ lane_2() {
   keep_policies "$runs_root" "$results" "$study_runs/paper"  # the lifting base line of the study
   radio_run perfect fast rescue_4-small_empty-base --seeds "$seeds"
   keep_radio_policies perfect
-  for s in $(seq 2 "$seeds"); do
+  for s in $(seq 2 "$lifting_seeds"); do
     run "$network" lifting_4-small_empty-base --seeds "$s"
   done
-  for s in $(seq 1 "$seeds"); do
+  for s in $(seq 1 "$pushing_seeds"); do
     run "$network" pushing_4-small_empty-base --seeds "$s"
   done
 }

@@ -204,3 +204,27 @@ def test_start_refuses_when_the_kept_states_cannot_be_read(tmp_path):
     assert done.returncode == 2
     assert "cannot read the kept states' commits" in done.stderr
     assert not (tmp_path / "sim-runs" / "lane_1.pid").exists()
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_the_lanes_train_the_lifting_rows_five_seeds_before_the_pushing_rows_later_ones():
+    text = SCRIPT.read_text()
+    settings = "\n".join(re.findall(r"^(?:network|seeds|lifting_seeds|pushing_seeds|lossy)=.*$", text, re.M))
+    stubs = ('run() { local net="$1"; shift; echo "$1 ${@: -1}"; }\n'  # the experiment and its --seeds N
+             'radio_run() { echo "radio $1 $3"; }\nkeep_policies() { :; }\nkeep_radio_policies() { :; }\n')  # fmt: skip
+
+    def queue(lane: str) -> list[str]:
+        prelude = f"set -euo pipefail\nruns_root=R results=S study_runs=T\n{settings}\n{stubs}"
+        command = f"{prelude}{_functions(lane)}\n{lane}"
+        done = subprocess.run(["bash", "-c", command], capture_output=True, text=True, check=True)
+        return done.stdout.splitlines()
+
+    lifting, pushing = "lifting_4-small_empty", "pushing_4-small_empty"
+    # --seeds N trains seeds 0 to N-1 (finished ones skipped), so the last N of an experiment is its seed count
+    assert queue("lane_1") == [f"{lifting}-ours 1", "radio perfect rescue_4-small_empty-ours",
+                               "radio drop0.5 rescue_4-small_empty-ours", f"{lifting}-ours 2", f"{lifting}-ours 3",
+                               f"radio drop0.5 {lifting}-ours", f"{pushing}-ours 1", f"{lifting}-ours 4",
+                               f"{lifting}-ours 5", f"{pushing}-ours 2", f"{pushing}-ours 3"]  # fmt: skip
+    assert queue("lane_2") == [f"{lifting}-base 1", "radio perfect rescue_4-small_empty-base", f"{lifting}-base 2",
+                               f"{lifting}-base 3", f"{lifting}-base 4", f"{lifting}-base 5", f"{pushing}-base 1",
+                               f"{pushing}-base 2", f"{pushing}-base 3"]  # fmt: skip
