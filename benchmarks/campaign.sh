@@ -12,7 +12,8 @@
 #           team without communication sets), lifting base seeds 1 to 4, then pushing_4-small_empty-base seeds 0
 #           to 2;
 # seed-major (seeds 0..2 of both first), so every method advances together, and the lifting row's five seeds before
-# the pushing row's (pushing seed 0 had not learnt by 120,000 of its 240,000 decisions: docs/reproduction.md). The lanes never share an experiment, so
+# the pushing row's later ones (pushing seed 0 delivered no more than a random team for 110,000 decisions:
+# docs/reproduction.md). The lanes never share an experiment, so
 # never a run folder. The study's runs (docs/communication.md) keep roots of their own (RUNS_ROOT/radio/<radio>,
 # benchmarks/runs/radio/<radio>, benchmarks/results/communication/trained/<radio>): the suite refuses a result of
 # another method in place of the one asked for, and the tables never pool them with the paper's.
