@@ -32,13 +32,17 @@ def test_an_exported_buffer_is_counted_by_carrying_state_channel_and_reward():
     assert got["empty"]["lift_or_drop_share"] == 0.5 and got["empty"]["positive"] == 0
 
 
-def test_the_command_reads_a_run_folder_and_refuses_a_folder_without_a_checkpoint(tmp_path, capsys):
-    config = train_config("lifting_1-small_empty-base", network="fast", total_decisions=20, warmup_decisions=6,
-                          batch_size=4, buffer_size=16, checkpoint_every=10, torch_threads=1,
-                          env={"max_cycles": 12})  # fmt: skip
-    trainer = Trainer(config, tmp_path / "run", progress=False, tracker=False)
+def _tiny_run(experiment: str, run_dir) -> None:
+    """20 decisions of ``experiment`` with a 16-transition buffer, checkpointed: a run folder to read."""
+    config = train_config(experiment, network="fast", total_decisions=20, warmup_decisions=6, batch_size=4,
+                          buffer_size=16, checkpoint_every=10, torch_threads=1, env={"max_cycles": 12})  # fmt: skip
+    trainer = Trainer(config, run_dir, progress=False, tracker=False)
     trainer.train()
     trainer.close()
+
+
+def test_the_command_reads_a_run_folder_and_refuses_a_folder_without_a_checkpoint(tmp_path, capsys):
+    _tiny_run("lifting_1-small_empty-base", tmp_path / "run")
     assert rc.main([str(tmp_path / "run")]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| lifting |")]
     assert len(rows) == 2 and all("| 16 |" in row for row in rows)
@@ -55,12 +59,7 @@ def test_a_pushers_buffer_never_carries_though_its_own_pixel_is_one():
 
 
 def test_the_command_reads_a_pushing_run_as_empty_states_only(tmp_path, capsys):
-    config = train_config("pushing_1-small_empty-base", network="fast", total_decisions=20, warmup_decisions=6,
-                          batch_size=4, buffer_size=16, checkpoint_every=10, torch_threads=1,
-                          env={"max_cycles": 12})  # fmt: skip
-    trainer = Trainer(config, tmp_path / "run", progress=False, tracker=False)
-    trainer.train()
-    trainer.close()
+    _tiny_run("pushing_1-small_empty-base", tmp_path / "run")
     assert rc.main([str(tmp_path / "run"), "--json", str(tmp_path / "c.json")]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| pushing |")]
     assert [row.split(" | ")[3:5] for row in rows] == [["carrying", "0"], ["empty", "16"]]
