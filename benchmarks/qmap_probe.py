@@ -40,12 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.probe_states import CENTRE
+from benchmarks.probe_states import carrying as carries
 from sim_env.cli import bounded_int
 
-CENTRE = 48  # the robot's pixel in its egocentric 96 x 96 map
 FLOOR, OBJECT = 1 / 8, 4 / 8  # overhead channel values (sim_env.observation.observer)
 LIFT_REACH_PX = 3  # a lift's trigger zone starts about 2.2 cm (2 px at 96 px per metre) before an object's face
-CARRYING = 0.75  # the agents channel at the robot's own pixel: 1.0 carrying, 0.5 a lifting robot that is not
 
 
 @dataclass(frozen=True)
@@ -91,8 +91,7 @@ def collect_states(config, decisions: int, seed: int) -> list[ProbeState]:
             if infos[agent]["ready"]:
                 obs = np.asarray(observations[agent], dtype=np.float32)
                 n = env.action_space(agent).n
-                # Only a robot with a lift channel can carry: a pusher's own pixel is 1.0 without carrying anything.
-                carrying = bool(n > obs[overhead].size and obs[agents_channel, CENTRE, CENTRE] > CARRYING)
+                carrying = bool(carries(obs[None], agents_channel, env.agent_type(agent))[0])
                 if (obs[overhead] == FLOOR).any():
                     states.append(ProbeState(agent, obs.copy(), carrying))
                 actions[agent] = _collecting_action(obs, overhead, carrying, n, rng)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-CENTRE = 48
-CARRYING = 0.75
+from benchmarks.probe_states import CENTRE
+from benchmarks.probe_states import carrying as carries
 
 
 def composition(checkpoint: Path) -> dict[str, dict]:
@@ -40,28 +40,26 @@ def composition(checkpoint: Path) -> dict[str, dict]:
     if "agents" not in channel_names:
         raise CheckpointError(f"{checkpoint}'s experiment has no agents channel (channels {channel_names})")
     agents_channel = channel_names.index("agents")
-    size = env.observation_space(env.possible_agents[0]).shape[-1]
-    lifts = {env.agent_type(a): env.action_space(a).n > size * size for a in env.possible_agents}
     out = {}
     for kind, exported in payload["buffers"].items():
-        counted = count(exported, agents_channel, can_carry=lifts.get(kind, True))
+        counted = count(exported, agents_channel, kind)
         if counted is not None:
             out[kind] = {"step": int(payload["step"]), **counted}
     return out
 
 
-def count(exported: dict, agents_channel: int, can_carry: bool = True) -> dict | None:
+def count(exported: dict, agents_channel: int, kind: str = "lifting") -> dict | None:
     """One exported buffer (``marl_agents.replay.export_buffer``): its transitions, and for carrying and empty states
     their count, lift / drop share, mean reward, positive rewards, deliveries, robot collisions and the median
-    distance of the chosen target from the robot (pixels); ``can_carry`` False (a type without a lift): all empty."""
+    distance of the chosen target from the robot (pixels). ``kind``: the buffer's robot type (a type that carries
+    nothing, a pusher, has only empty states)."""
     from marl_agents.replay import exported_chunks
 
     carrying, channels, rewards, distances = [], [], [], []
     for chunk in exported_chunks(exported):
         states = chunk["observation"]
         size = states.shape[-1]
-        flag = states[:, agents_channel, CENTRE, CENTRE].float().numpy() > CARRYING
-        carrying.append(flag & can_carry)
+        carrying.append(carries(states, agents_channel, kind))
         channels.append((chunk["action"] // (size * size)).numpy())
         row, col = np.divmod((chunk["action"] % (size * size)).numpy(), size)
         distances.append(np.hypot(row - CENTRE, col - CENTRE))

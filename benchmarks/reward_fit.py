@@ -30,45 +30,30 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.probe_states import carrying as carries
 from sim_env.cli import bounded_int
+from sim_env.robots.types import ROBOT_TYPES
 
-CARRYING, CENTRE, FLOOR = 0.75, 48, 1 / 8
+FLOOR = 1 / 8
 PENALTIES_ONLY = (0.0, -0.25, -1.0, -1.25)  # no collision, an obstacle's, a robot's, both: a move that moved nothing
 
 
-def buffer_kind(checkpoint: Path) -> tuple[str, int]:
-    """(robot type, its action channels) whose buffer the probe fits: lifting where the team has lifters, else the
-    team's only type (a pushing team's)."""
-    from marl_agents.checkpoint import CheckpointError, load_checked
-    from marl_agents.config import from_dict
-    from marl_agents.trainer import make_env
-
-    payload = load_checked(checkpoint, kind="train")
-    kinds = list(payload["buffers"])
-    if "lifting" in kinds:
-        kind = "lifting"
-    elif len(kinds) == 1:
-        kind = kinds[0]
-    else:
-        raise CheckpointError(f"{checkpoint} holds buffers of {', '.join(kinds)} and none of lifting robots")
-    env = make_env(from_dict(payload["config"]))
-    agent = next(a for a in env.possible_agents if env.agent_type(a) == kind)
-    size = env.observation_space(agent).shape[-1]
-    channels = int(env.action_space(agent).n // (size * size))
-    env.close()
-    return kind, channels
-
-
-def load_buffer(checkpoint: Path, kind: str = "lifting"):
-    """(states float32 (N, C, 96, 96), actions, rewards, channel names) of one robot type's replay buffer."""
+def load_buffer(checkpoint: Path, kind: str | None = None):
+    """(states float32 (N, C, 96, 96), actions, rewards, channel names, robot type) of one robot type's replay
+    buffer: ``kind``'s, or by default the lifting robots' where the team has any, else the team's only type's."""
     import torch
 
-    from marl_agents.checkpoint import load_checked
+    from marl_agents.checkpoint import CheckpointError, load_checked
     from marl_agents.config import from_dict
     from marl_agents.replay import exported_chunks
     from marl_agents.trainer import make_env
 
     payload = load_checked(checkpoint, kind="train")
+    kinds = list(payload["buffers"])
+    if kind is None:
+        if "lifting" not in kinds and len(kinds) != 1:
+            raise CheckpointError(f"{checkpoint} holds buffers of {', '.join(kinds)} and none of lifting robots")
+        kind = "lifting" if "lifting" in kinds else kinds[0]
     env = make_env(from_dict(payload["config"]))
     names = list(env.channel_names())
     env.close()
@@ -76,23 +61,24 @@ def load_buffer(checkpoint: Path, kind: str = "lifting"):
     states = torch.cat([c["observation"] for c in chunks]).float()
     actions = torch.cat([c["action"] for c in chunks])
     rewards = torch.cat([c["next.reward"].reshape(-1) for c in chunks])
-    return states, actions, rewards, names
+    return states, actions, rewards, names, kind
 
 
-def held_out_pool(states, actions, rewards, names, channels: int) -> tuple[np.ndarray, str]:
-    """The transitions a fifth of which is held out, and their name: a lifter's carrying moves, a pusher's pushes."""
+def held_out_pool(states, actions, rewards, names, kind: str) -> tuple[np.ndarray, str]:
+    """The transitions a fifth of which is held out, and their name: the carrying moves of a type that carries (a
+    lifter), else the pushes (a pusher's moves that earned more than penalties)."""
     size = states.shape[-1]
-    if channels == 1:
+    if not ROBOT_TYPES[kind].carries_objects:
         moved = ~np.isclose(rewards.numpy()[:, None], np.array(PENALTIES_ONLY)[None], atol=1e-6).any(axis=1)
         return np.flatnonzero(moved), "pushes"
-    carrying = states[:, names.index("agents"), CENTRE, CENTRE] > CARRYING
-    return np.flatnonzero((carrying & (actions // (size * size) == 0)).numpy()), "carrying moves"
+    carrying = carries(states, names.index("agents"), kind)
+    return np.flatnonzero(carrying & (actions // (size * size) == 0).numpy()), "carrying moves"
 
 
-def fit(states, actions, rewards, names, network: str, steps: int, every: int, seed: int = 0,
-        channels: int = 2) -> list[dict]:  # fmt: skip
-    """Fit a fresh ``network`` (``channels`` action channels: 2 for a lifter, 1 for a pusher) to the one-step
-    rewards; the held-out scores every ``every`` steps and at the end."""
+def fit(states, actions, rewards, names, kind: str, network: str, steps: int, every: int,
+        seed: int = 0) -> list[dict]:  # fmt: skip
+    """Fit a fresh ``network`` with ``kind``'s action channels (a lifter: move, lift / drop; a pusher: move) to the
+    one-step rewards; the held-out scores every ``every`` steps and at the end."""
     import torch
     import torch.nn.functional as F  # noqa: N812
     from scipy.stats import spearmanr
@@ -100,7 +86,8 @@ def fit(states, actions, rewards, names, network: str, steps: int, every: int, s
     from marl_agents.networks import build_network
 
     distance, overhead = names.index("receptacle_distance"), names.index("overhead")
-    pool, what = held_out_pool(states, actions, rewards, names, channels)
+    channels, carries_kind = ROBOT_TYPES[kind].spec.action_channels, ROBOT_TYPES[kind].carries_objects
+    pool, what = held_out_pool(states, actions, rewards, names, kind)
     if len(pool) < 5:
         raise ValueError(f"the buffer holds {len(pool)} {what}; at least 5 are needed to hold out")
     rng = np.random.default_rng(seed)
@@ -108,7 +95,7 @@ def fit(states, actions, rewards, names, network: str, steps: int, every: int, s
     test = np.sort(pool[: max(1, len(pool) // 5)])
     train = np.setdiff1d(np.arange(len(actions)), test)
     torch.manual_seed(seed)
-    net = build_network(network, states.shape[1], channels)  # a lifter: move, lift / drop; a pusher: move
+    net = build_network(network, states.shape[1], channels)
     optimizer = torch.optim.SGD(net.parameters(), lr=0.01, momentum=0.9, weight_decay=1e-4)  # the paper's
     scores, start = [], time.perf_counter()
 
@@ -118,7 +105,7 @@ def fit(states, actions, rewards, names, network: str, steps: int, every: int, s
             q = net(states[test])
         predicted = q.flatten(1).gather(1, actions[test][:, None]).squeeze(1).numpy()
         carry_map = float("nan")  # a pusher carries nothing: no carry structure to look for
-        if channels > 1:
+        if carries_kind:
             floor = (states[test, overhead] == FLOOR).numpy()
             carry_map = float(np.nanmedian([spearmanr(q[i, 0].numpy()[floor[i]],
                                                       -states[j, distance].numpy()[floor[i]]).statistic
@@ -129,7 +116,7 @@ def fit(states, actions, rewards, names, network: str, steps: int, every: int, s
                        "reward_correlation": float(np.corrcoef(predicted, rewards[test].numpy())[0, 1]),
                        "carry_rank_correlation": carry_map})  # fmt: skip
         last = scores[-1]
-        carry = f", carry rank correlation {last['carry_rank_correlation']:.2f}" if channels > 1 else ""
+        carry = f", carry rank correlation {last['carry_rank_correlation']:.2f}" if carries_kind else ""
         print(f"{network} step {step}: held-out {len(test)} {what}, corr(Q(s,a), r) "
               f"{last['reward_correlation']:.2f}{carry} ({last['seconds']:.0f} s)", flush=True)  # fmt: skip
 
@@ -166,13 +153,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     path = args.source / "checkpoint.pt" if args.source.is_dir() else args.source
     try:
-        kind, channels = buffer_kind(path)
-        data = load_buffer(path, kind)
+        data = load_buffer(path)
     except (CheckpointError, KeyError, ValueError) as exc:
         print(f"reward_fit: {exc}", file=sys.stderr)
         return 2
     try:
-        results = [s for n in args.networks for s in fit(*data, n, args.steps, args.every, channels=channels)]
+        results = [s for n in args.networks for s in fit(*data, n, args.steps, args.every)]
     except ValueError as exc:
         print(f"reward_fit: {exc}", file=sys.stderr)
         return 2

@@ -30,6 +30,8 @@ class RobotType:
     credited_for_nearby_objects = False
     #: whether this type earns partial (distance) rewards at all
     earns_partial_rewards = True
+    #: whether a robot of this type can hold an object while it moves (its footprint's value then says so)
+    carries_objects = False
 
     def locks_onto_objects(self, robot: Robot) -> bool:
         """Whether a channel-1 action should aim at the object under the selected point."""
@@ -69,6 +71,7 @@ class _GraspingRobot(RobotType):
 
 class LiftingRobot(_GraspingRobot):
     spec = RobotSpec("lifting", 0.065, (0.3529, 0.3529, 0.3529, 1.0), action_channels=2, has_hooks=True)
+    carries_objects = True
 
     def locks_onto_objects(self, robot: Robot) -> bool:
         return not robot.carrying

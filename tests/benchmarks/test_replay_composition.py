@@ -53,7 +53,7 @@ def test_the_command_reads_a_run_folder_and_refuses_a_folder_without_a_checkpoin
 def test_a_pushers_buffer_never_carries_though_its_own_pixel_is_one():
     buffer = make_replay_buffer(8, 2)
     add_transitions(buffer, [_transition(True, 0, 0.2), _transition(True, 0, -1.0)])  # a pusher's own pixel: 1.0
-    got = rc.count(export_buffer(buffer), agents_channel=1, can_carry=False)
+    got = rc.count(export_buffer(buffer), agents_channel=1, kind="pushing")
     assert got["carrying"]["transitions"] == 0 and got["empty"]["transitions"] == 2
     assert got["empty"]["robot_collisions"] == 1 and got["empty"]["positive"] == 1
 

@@ -18,7 +18,7 @@ def _buffer(n=40, carrying=20):
     states[:carrying, 1, 48, 48] = 1.0
     actions = torch.randint(0, 96 * 96, (n,), generator=g)  # all on the move channel
     rewards = -2 * states[torch.arange(n), 2].flatten(1).gather(1, actions[:, None]).squeeze(1)
-    return states, actions, rewards, NAMES
+    return states, actions, rewards, NAMES, "lifting"
 
 
 def test_fit_scores_the_held_out_carrying_moves_on_schedule():
@@ -38,13 +38,13 @@ def test_too_few_carrying_moves_and_unknown_networks_are_refused(tmp_path, capsy
 
 
 def test_a_pushers_buffer_holds_out_its_pushes_and_fits_one_channel():
-    states, actions, rewards, names = _buffer(n=40, carrying=0)
+    states, actions, rewards, names, _ = _buffer(n=40, carrying=0)
     states[:, 1, 48, 48] = 1.0  # a pusher's own pixel, which is not a carried object
     rewards[:] = torch.tensor([0.0, -0.25, -1.0, -1.25] * 10)  # penalties alone: nothing moved
     rewards[::2] = torch.linspace(-0.9, 1.0, 20)  # -0.9, -0.8, ..., 1.0: nineteen pushes, and a 0 (index 18)
-    pool, what = rf.held_out_pool(states, actions, rewards, names, channels=1)
+    pool, what = rf.held_out_pool(states, actions, rewards, names, "pushing")
     assert what == "pushes" and list(pool) == [i for i in range(0, 40, 2) if i != 18]
-    scores = rf.fit(states, actions, rewards, names, "fast", steps=2, every=2, channels=1)
+    scores = rf.fit(states, actions, rewards, names, "pushing", "fast", steps=2, every=2)
     assert scores[0]["held_out"] == 3 and scores[0]["held_out_kind"] == "pushes"
     assert -1 <= scores[0]["reward_correlation"] <= 1
     assert scores[0]["carry_rank_correlation"] != scores[0]["carry_rank_correlation"]  # nan: no carry to score
