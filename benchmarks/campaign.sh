@@ -19,6 +19,7 @@
 # another method in place of the one asked for, and the tables never pool them with the paper's.
 #
 #     bash benchmarks/campaign.sh start [--take-over]   # run (or resume) both lanes in the background
+#     bash benchmarks/campaign.sh start --lane 1        # only lane 1 (its core trained something else meanwhile)
 #     bash benchmarks/campaign.sh pause                 # stop them cleanly: each run checkpoints, keeps, releases
 #     bash benchmarks/campaign.sh status                # what runs, and each kept run's decision
 #
@@ -158,8 +159,27 @@ tree_for() {  # tree_for DIR: the checkout that the run whose kept states would 
 
 case "${1:-}" in
   start)
-    [ "${2:-}" = "--take-over" ] && take_over=(--take-over)
-    for lane in 1 2; do  # a second copy of a lane would train the same run folders twice at once
+    shift
+    lanes=(1 2)
+    while [ $# -gt 0 ]; do
+      case "$1" in
+        --take-over) take_over=(--take-over) ;;
+        --lane)
+          if [ "${2:-}" != 1 ] && [ "${2:-}" != 2 ]; then
+            echo "campaign: --lane takes 1 or 2, not '${2:-}'" >&2
+            exit 2
+          fi
+          lanes=("$2")
+          shift
+          ;;
+        *)
+          echo "campaign: unknown option '$1' of start (valid: --take-over, --lane 1|2)" >&2
+          exit 2
+          ;;
+      esac
+      shift
+    done
+    for lane in "${lanes[@]}"; do  # a second copy of a lane would train the same run folders twice at once
       pid_file="$state_dir/lane_$lane.pid"
       if [ -f "$pid_file" ] && kill -0 "$(cat "$pid_file")" 2> /dev/null; then
         echo "campaign: lane $lane is already running (pid $(cat "$pid_file")); pause it first" >&2
@@ -174,11 +194,11 @@ case "${1:-}" in
     fresh_tree="$(worktree "$(git rev-parse HEAD)")"
     echo "campaign: kept states in $keep_root, by commit: ${kept:-none}"
     echo "campaign: runs without a kept state start from $fresh_tree ($(git -C "$fresh_tree" rev-parse --short HEAD))"
-    lane_1 > "$runs_root/lane_1.log" 2>&1 &
-    echo $! > "$state_dir/lane_1.pid"
-    lane_2 > "$runs_root/lane_2.log" 2>&1 &
-    echo $! > "$state_dir/lane_2.pid"
-    echo "campaign lanes running: logs in $runs_root/lane_1.log and $runs_root/lane_2.log"
+    for lane in "${lanes[@]}"; do
+      "lane_$lane" > "$runs_root/lane_$lane.log" 2>&1 &
+      echo $! > "$state_dir/lane_$lane.pid"
+      echo "campaign lane $lane running: log in $runs_root/lane_$lane.log"
+    done
     ;;
   pause)
     # SIGINT to each training process: it finishes the decision, checkpoints, writes its kept state and releases
@@ -205,7 +225,7 @@ case "${1:-}" in
     done
     ;;
   *)
-    echo "usage: bash benchmarks/campaign.sh start [--take-over] | pause | status" >&2
+    echo "usage: bash benchmarks/campaign.sh start [--take-over] [--lane 1|2] | pause | status" >&2
     exit 2
     ;;
 esac

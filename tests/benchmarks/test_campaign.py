@@ -138,6 +138,41 @@ def test_a_second_start_while_a_lane_runs_is_refused(tmp_path):
     assert not (tmp_path / "sim-runs" / "paper").exists()  # refused before anything was made
 
 
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+def test_start_lane_starts_one_lane_beside_a_running_other(tmp_path):
+    # --lane 1 while lane 2 runs: only lane 1 is checked, so it goes on, to the kept states (where the fake Python
+    # stops it, before anything starts); --lane 2 is refused, as a plain start is.
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "python").write_text("#!/bin/sh\nexit 1\n")
+    (bin_dir / "python").chmod(0o755)
+    state = tmp_path / "sim-runs"
+    state.mkdir()
+    env = {"PATH": f"{bin_dir}:/usr/bin:/bin", "HOME": str(tmp_path), "RUNS_ROOT": str(tmp_path / "runs")}
+    lane = subprocess.Popen(["sleep", "30"])
+    try:
+        (state / "lane_2.pid").write_text(f"{lane.pid}\n")
+        one = subprocess.run(["bash", str(SCRIPT), "start", "--lane", "1"], env=env, capture_output=True, text=True)
+        two = subprocess.run(["bash", str(SCRIPT), "start", "--take-over", "--lane", "2"], env=env,
+                             capture_output=True, text=True)  # fmt: skip
+    finally:
+        lane.kill()
+    assert one.returncode == 2 and "cannot read the kept states' commits" in one.stderr, one.stderr
+    assert two.returncode == 2 and f"lane 2 is already running (pid {lane.pid})" in two.stderr, two.stderr
+    assert not (state / "lane_1.pid").exists()
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+@pytest.mark.parametrize(("options", "message"), [
+    (["--lane", "3"], "--lane takes 1 or 2, not '3'"), (["--lane"], "--lane takes 1 or 2, not ''"),
+    (["--lanes", "1"], "unknown option '--lanes' of start (valid: --take-over, --lane 1|2)")])  # fmt: skip
+def test_start_rejects_a_bad_option_naming_the_valid_ones(tmp_path, options, message):
+    done = subprocess.run(["bash", str(SCRIPT), "start", *options], capture_output=True, text=True,
+                          env={"HOME": str(tmp_path), "PATH": "/usr/bin:/bin"})  # fmt: skip
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert not (tmp_path / "sim-runs").exists()
+
+
 def _functions(*names: str) -> str:
     text = SCRIPT.read_text()
     return "\n".join(re.search(rf"^{name}\(\) \{{.*?^\}}", text, re.M | re.S).group(0) for name in names)
