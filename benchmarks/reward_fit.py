@@ -12,7 +12,8 @@ checkpointed replay buffer, with the carrying channel-0 transitions' fifth held 
 A pushing run's buffer (robots without a lift: one move channel) holds no carrying state; there the held-out fifth
 is of the **pushes**, the moves whose reward is not a sum of penalties alone (an object's distance changed or it
 was delivered), and only the first score applies: can the network tell, before it acts, which move pushes an object
-nearer the receptacle and which pushes it away?
+nearer the receptacle and which pushes it away? A rescue run's (no receptacle: a person is rescued where a robot
+reaches it) holds out its **rescues** the same way: can the network tell which target reaches a person?
 
     python -m benchmarks.reward_fit RUN_DIR_OR_CHECKPOINT --networks smooth smooth_ego [--steps 2400] [--every 600]
 
@@ -36,6 +37,8 @@ from sim_env.robots.types import ROBOT_TYPES
 
 FLOOR = 1 / 8
 PENALTIES_ONLY = (0.0, -0.25, -1.0, -1.25)  # no collision, an obstacle's, a robot's, both: a move that moved nothing
+# what a move that earned more than penalties is, by the type of a robot that carries nothing
+REWARDED_MOVES = {"pushing": "pushes", "throwing": "throws", "rescue": "rescues"}
 
 
 def load_buffer(checkpoint: Path, kind: str | None = None):
@@ -66,11 +69,11 @@ def load_buffer(checkpoint: Path, kind: str | None = None):
 
 def held_out_pool(states, actions, rewards, names, kind: str) -> tuple[np.ndarray, str]:
     """The transitions a fifth of which is held out, and their name: the carrying moves of a type that carries (a
-    lifter), else the pushes (a pusher's moves that earned more than penalties)."""
+    lifter), else the moves that earned more than penalties (a pusher's pushes, a rescuer's rescues)."""
     size = states.shape[-1]
     if not ROBOT_TYPES[kind].carries_objects:
         moved = ~np.isclose(rewards.numpy()[:, None], np.array(PENALTIES_ONLY)[None], atol=1e-6).any(axis=1)
-        return np.flatnonzero(moved), "pushes"
+        return np.flatnonzero(moved), REWARDED_MOVES[kind]
     carrying = carries(states, names.index("agents"), kind)
     return np.flatnonzero(carrying & (actions // (size * size) == 0).numpy()), "carrying moves"
 
@@ -85,8 +88,9 @@ def fit(states, actions, rewards, names, kind: str, network: str, steps: int, ev
 
     from marl_agents.networks import build_network
 
-    distance, overhead = names.index("receptacle_distance"), names.index("overhead")
     channels, carries_kind = ROBOT_TYPES[kind].spec.action_channels, ROBOT_TYPES[kind].carries_objects
+    if carries_kind:  # the carry measure reads the receptacle distance, which a task without a receptacle lacks
+        distance, overhead = names.index("receptacle_distance"), names.index("overhead")
     pool, what = held_out_pool(states, actions, rewards, names, kind)
     if len(pool) < 5:
         raise ValueError(f"the buffer holds {len(pool)} {what}; at least 5 are needed to hold out")

@@ -48,3 +48,16 @@ def test_a_pushers_buffer_holds_out_its_pushes_and_fits_one_channel():
     assert scores[0]["held_out"] == 3 and scores[0]["held_out_kind"] == "pushes"
     assert -1 <= scores[0]["reward_correlation"] <= 1
     assert scores[0]["carry_rank_correlation"] != scores[0]["carry_rank_correlation"]  # nan: no carry to score
+
+
+def test_a_rescuers_buffer_without_a_receptacle_holds_out_its_rescues():
+    states, actions, rewards, _, _ = _buffer(n=40, carrying=0)
+    names = ["overhead", "agents", "agent_distance", "intention", "people"]  # no receptacle_distance
+    states[:, 1, 48, 48] = 1.0
+    rewards[:] = torch.tensor([0.0, -0.25, -1.0, -1.25] * 10)
+    rewards[::4] = torch.tensor([1.0, 0.75, 0.0, 1.0, 2.0, 1.0, 1.0, 0.0, 1.0, 1.0])  # 8 rescues (and two 0s)
+    pool, what = rf.held_out_pool(states, actions, rewards, names, "rescue")
+    assert what == "rescues" and list(pool) == [0, 4, 12, 16, 20, 24, 32, 36]
+    scores = rf.fit(states, actions, rewards, names, "rescue", "fast", steps=2, every=2)
+    assert scores[0]["held_out"] == 1 and scores[0]["held_out_kind"] == "rescues"
+    assert scores[0]["carry_rank_correlation"] != scores[0]["carry_rank_correlation"]  # nan: nothing carried
