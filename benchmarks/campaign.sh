@@ -86,37 +86,39 @@ keep_radio_policies() {  # keep_radio_policies RADIO_NAME
   keep_policies "$runs_root/radio/$1" "$radio_results/$1" "$study_runs/trained/$1"
 }
 lossy='env.communication={drop: 0.5}'
+paper_run() {  # paper_run EXPERIMENT --seeds N: a Table I run of the campaign's network, its final policy then kept
+  run "$network" "$@"
+  keep_policies "$runs_root" "$results" "$study_runs/paper"  # every full-budget policy, for the study
+}
 lane_1() {
-  run "$network" lifting_4-small_empty-ours --seeds 1
-  keep_policies "$runs_root" "$results" "$study_runs/paper"  # the full-budget lifting policy, for the study
+  paper_run lifting_4-small_empty-ours --seeds 1
   # Rescue trains the fast network (Table II's); three seeds a radio, all of one commit and portable numerics.
   radio_run perfect fast rescue_4-small_empty-ours --seeds "$seeds"
   keep_radio_policies perfect
   radio_run drop0.5 fast rescue_4-small_empty-ours --seeds "$seeds" "$lossy"
   keep_radio_policies drop0.5
   for s in 2 3; do  # --seeds N: seeds 0 to N-1, the finished ones skipped
-    run "$network" lifting_4-small_empty-ours --seeds "$s"
+    paper_run lifting_4-small_empty-ours --seeds "$s"
   done
   radio_run drop0.5 "$network" lifting_4-small_empty-ours --seeds 1 "$lossy"
   keep_radio_policies drop0.5
-  run "$network" pushing_4-small_empty-ours --seeds 1
+  paper_run pushing_4-small_empty-ours --seeds 1
   for s in $(seq 4 "$lifting_seeds"); do
-    run "$network" lifting_4-small_empty-ours --seeds "$s"
+    paper_run lifting_4-small_empty-ours --seeds "$s"
   done
   for s in $(seq 2 "$pushing_seeds"); do
-    run "$network" pushing_4-small_empty-ours --seeds "$s"
+    paper_run pushing_4-small_empty-ours --seeds "$s"
   done
 }
 lane_2() {
-  run "$network" lifting_4-small_empty-base --seeds 1
-  keep_policies "$runs_root" "$results" "$study_runs/paper"  # the lifting base line of the study
+  paper_run lifting_4-small_empty-base --seeds 1
   radio_run perfect fast rescue_4-small_empty-base --seeds "$seeds"
   keep_radio_policies perfect
   for s in $(seq 2 "$lifting_seeds"); do
-    run "$network" lifting_4-small_empty-base --seeds "$s"
+    paper_run lifting_4-small_empty-base --seeds "$s"
   done
   for s in $(seq 1 "$pushing_seeds"); do
-    run "$network" pushing_4-small_empty-base --seeds "$s"
+    paper_run pushing_4-small_empty-base --seeds "$s"
   done
 }
 

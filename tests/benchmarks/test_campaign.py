@@ -246,13 +246,18 @@ def test_the_lanes_train_the_lifting_rows_five_seeds_before_the_pushing_rows_lat
     text = SCRIPT.read_text()
     settings = "\n".join(re.findall(r"^(?:network|seeds|lifting_seeds|pushing_seeds|lossy)=.*$", text, re.M))
     stubs = ('run() { local net="$1"; shift; echo "$1 ${@: -1}"; }\n'  # the experiment and its --seeds N
-             'radio_run() { echo "radio $1 $3"; }\nkeep_policies() { :; }\nkeep_radio_policies() { :; }\n')  # fmt: skip
+             'radio_run() { echo "radio $1 $3"; }\nkeep_policies() { echo "keep $3"; }\n'
+             'keep_radio_policies() { :; }\n')  # fmt: skip
 
     def queue(lane: str) -> list[str]:
         prelude = f"set -euo pipefail\nruns_root=R results=S study_runs=T\n{settings}\n{stubs}"
-        command = f"{prelude}{_functions(lane)}\n{lane}"
+        command = f"{prelude}{_functions('paper_run', lane)}\n{lane}"
         done = subprocess.run(["bash", "-c", command], capture_output=True, text=True, check=True)
-        return done.stdout.splitlines()
+        lines = done.stdout.splitlines()
+        # every paper run's final policy is kept for the communication study as soon as it lands
+        paper_runs = [i for i, line in enumerate(lines) if not line.startswith(("radio ", "keep "))]
+        assert all(lines[i + 1] == "keep T/paper" for i in paper_runs), lines
+        return [line for line in lines if not line.startswith("keep ")]
 
     lifting, pushing = "lifting_4-small_empty", "pushing_4-small_empty"
     # --seeds N trains seeds 0 to N-1 (finished ones skipped), so the last N of an experiment is its seed count
