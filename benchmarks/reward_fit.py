@@ -7,13 +7,17 @@ checkpointed replay buffer, with the carrying channel-0 transitions' fifth held 
 
 - the correlation of the predicted ``Q(s, a)`` with the reward received;
 - the median rank correlation, over the held-out states, of the move channel's map with minus the receptacle
-  distance (the ``qmap_probe`` measure: near 1 when the network has the carry's structure).
+  distance (the ``qmap_probe`` measure: near 1 when the network has the carry's structure);
+- the median percentile, over the held-out states, of the taken action's Q-value among all of that state's
+  actions (the share of its Q-map below it): 0.5 for a map that does not know where the reward was, near 1 for
+  one that ranks the rewarded target above the rest of the map.
 
 A pushing run's buffer (robots without a lift: one move channel) holds no carrying state; there the held-out fifth
 is of the **pushes**, the moves whose reward is not a sum of penalties alone (an object's distance changed or it
 was delivered), and only the first score applies: can the network tell, before it acts, which move pushes an object
 nearer the receptacle and which pushes it away? A rescue run's (no receptacle: a person is rescued where a robot
-reaches it) holds out its **rescues** the same way: can the network tell which target reaches a person?
+reaches it) holds out its **rescues** the same way: can the network tell which target reaches a person? Every
+rescue earns the same reward, so the correlation is undefined there (nan) and the percentile answers.
 
     python -m benchmarks.reward_fit RUN_DIR_OR_CHECKPOINT --networks smooth smooth_ego [--steps 2400] [--every 600]
 
@@ -67,6 +71,20 @@ def load_buffer(checkpoint: Path, kind: str | None = None):
     return states, actions, rewards, names, kind
 
 
+def action_percentile(q, actions) -> float:
+    """Median over states of the share of a state's Q-values (all action channels) below its taken action's."""
+    flat = q.flatten(1)
+    taken = flat.gather(1, actions[:, None])
+    return float(np.median((flat < taken).float().mean(1).numpy()))  # torch's median of an even count is the lower
+
+
+def correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson's r, nan where either side is constant (every held-out rescue earns the same reward)."""
+    if np.ptp(a) == 0 or np.ptp(b) == 0:
+        return float("nan")
+    return float(np.corrcoef(a, b)[0, 1])
+
+
 def held_out_pool(states, actions, rewards, names, kind: str) -> tuple[np.ndarray, str]:
     """The transitions a fifth of which is held out, and their name: the carrying moves of a type that carries (a
     lifter), else the moves that earned more than penalties (a pusher's pushes, a rescuer's rescues)."""
@@ -117,12 +135,14 @@ def fit(states, actions, rewards, names, kind: str, network: str, steps: int, ev
         scores.append({"network": network, "step": step, "seconds": round(time.perf_counter() - start, 1),
                        "held_out": len(test),
                        "held_out_kind": what,
-                       "reward_correlation": float(np.corrcoef(predicted, rewards[test].numpy())[0, 1]),
-                       "carry_rank_correlation": carry_map})  # fmt: skip
+                       "reward_correlation": correlation(predicted, rewards[test].numpy()),
+                       "carry_rank_correlation": carry_map,
+                       "action_percentile": action_percentile(q, actions[test])})  # fmt: skip
         last = scores[-1]
         carry = f", carry rank correlation {last['carry_rank_correlation']:.2f}" if carries_kind else ""
         print(f"{network} step {step}: held-out {len(test)} {what}, corr(Q(s,a), r) "
-              f"{last['reward_correlation']:.2f}{carry} ({last['seconds']:.0f} s)", flush=True)  # fmt: skip
+              f"{last['reward_correlation']:.2f}{carry}, action percentile {last['action_percentile']:.3f} "
+              f"({last['seconds']:.0f} s)", flush=True)  # fmt: skip
 
     for step in range(1, steps + 1):
         net.train()

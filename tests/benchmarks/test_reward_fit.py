@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -60,4 +61,19 @@ def test_a_rescuers_buffer_without_a_receptacle_holds_out_its_rescues():
     assert what == "rescues" and list(pool) == [0, 4, 12, 16, 20, 24, 32, 36]
     scores = rf.fit(states, actions, rewards, names, "rescue", "fast", steps=2, every=2)
     assert scores[0]["held_out"] == 1 and scores[0]["held_out_kind"] == "rescues"
+    assert scores[0]["reward_correlation"] != scores[0]["reward_correlation"]  # nan: one rescue, no spread
+    assert 0 <= scores[0]["action_percentile"] <= 1
     assert scores[0]["carry_rank_correlation"] != scores[0]["carry_rank_correlation"]  # nan: nothing carried
+
+
+def test_the_action_percentile_is_the_share_of_the_states_q_values_below_the_taken_actions():
+    q = torch.arange(2 * 2 * 4 * 4, dtype=torch.float32).reshape(2, 2, 4, 4)  # 32 Q-values a state, all distinct
+    q[1] = q[1].flip(0)  # the second state's channels swapped: its highest values are on channel 0
+    # state 0 took its 9th smallest (8 below), state 1 its highest (channel 0's last pixel: 31 below)
+    assert rf.action_percentile(q, torch.tensor([8, 15])) == pytest.approx((8 / 32 + 31 / 32) / 2)
+    assert rf.action_percentile(q[:1], torch.tensor([31])) == pytest.approx(31 / 32)
+
+
+def test_the_correlation_is_nan_where_a_side_is_constant():
+    assert rf.correlation(np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 7.0])) == pytest.approx(0.9934, abs=1e-4)
+    assert np.isnan(rf.correlation(np.array([1.0, 2.0]), np.array([1.0, 1.0])))
