@@ -20,6 +20,10 @@ reaches it) holds out its **rescues** the same way: can the network tell which t
 rescue earns the same reward, so the correlation is undefined there (nan) and the percentile answers.
 
     python -m benchmarks.reward_fit RUN_DIR_OR_CHECKPOINT --networks smooth smooth_ego [--steps 2400] [--every 600]
+    python -m benchmarks.reward_fit RUN_DIR_OR_CHECKPOINT --policies POLICY.pt ...   # trained ones, scored as they are
+
+A trained policy (``--policies``) is scored on the same held-out fifth, without fitting: how the Q-network a run
+learnt ranks the moves that paid in this buffer (another run's, or its own).
 
 Batches of 32 are drawn uniformly from the training transitions, as the replay does. One torch thread.
 """
@@ -96,28 +100,54 @@ def held_out_pool(states, actions, rewards, names, kind: str) -> tuple[np.ndarra
     return np.flatnonzero(carrying & (actions // (size * size) == 0).numpy()), "carrying moves"
 
 
+def split(states, actions, rewards, names, kind: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, str]:
+    """(held-out indices, training indices, what is held out): a fifth of ``held_out_pool``'s transitions, drawn by
+    ``rng`` (a fit goes on drawing its batches from it)."""
+    pool, what = held_out_pool(states, actions, rewards, names, kind)
+    if len(pool) < 5:
+        raise ValueError(f"the buffer holds {len(pool)} {what}; at least 5 are needed to hold out")
+    rng.shuffle(pool)
+    test = np.sort(pool[: max(1, len(pool) // 5)])
+    return test, np.setdiff1d(np.arange(len(actions)), test), what
+
+
+def held_out_scores(q, test: np.ndarray, states, actions, rewards, names, kind: str) -> dict[str, float]:
+    """The three scores of Q-maps ``q`` (of ``states[test]``) on the held-out transitions ``test``."""
+    from scipy.stats import spearmanr
+
+    predicted = q.flatten(1).gather(1, actions[test][:, None]).squeeze(1).numpy()
+    carry_map = float("nan")  # a pusher or rescuer carries nothing: no carry structure to look for
+    if ROBOT_TYPES[kind].carries_objects:  # the carry measure reads the receptacle distance
+        distance, overhead = names.index("receptacle_distance"), names.index("overhead")
+        floor = (states[test, overhead] == FLOOR).numpy()
+        carry_map = float(np.nanmedian([spearmanr(q[i, 0].numpy()[floor[i]],
+                                                  -states[j, distance].numpy()[floor[i]]).statistic
+                                        for i, j in enumerate(test)]))  # fmt: skip
+    return {"reward_correlation": correlation(predicted, rewards[test].numpy()), "carry_rank_correlation": carry_map,
+            "action_percentile": action_percentile(q, actions[test])}  # fmt: skip
+
+
+def _report(score: dict, kind: str) -> None:
+    carries_kind = ROBOT_TYPES[kind].carries_objects
+    carry = f", carry rank correlation {score['carry_rank_correlation']:.2f}" if carries_kind else ""
+    print(f"{score['network']} step {score['step']}: held-out {score['held_out']} {score['held_out_kind']}, "
+          f"corr(Q(s,a), r) {score['reward_correlation']:.2f}{carry}, action percentile "
+          f"{score['action_percentile']:.3f} ({score['seconds']:.0f} s)", flush=True)  # fmt: skip
+
+
 def fit(states, actions, rewards, names, kind: str, network: str, steps: int, every: int,
         seed: int = 0) -> list[dict]:  # fmt: skip
     """Fit a fresh ``network`` with ``kind``'s action channels (a lifter: move, lift / drop; a pusher: move) to the
     one-step rewards; the held-out scores every ``every`` steps and at the end."""
     import torch
     import torch.nn.functional as F  # noqa: N812
-    from scipy.stats import spearmanr
 
     from marl_agents.networks import build_network
 
-    channels, carries_kind = ROBOT_TYPES[kind].spec.action_channels, ROBOT_TYPES[kind].carries_objects
-    if carries_kind:  # the carry measure reads the receptacle distance, which a task without a receptacle lacks
-        distance, overhead = names.index("receptacle_distance"), names.index("overhead")
-    pool, what = held_out_pool(states, actions, rewards, names, kind)
-    if len(pool) < 5:
-        raise ValueError(f"the buffer holds {len(pool)} {what}; at least 5 are needed to hold out")
     rng = np.random.default_rng(seed)
-    rng.shuffle(pool)
-    test = np.sort(pool[: max(1, len(pool) // 5)])
-    train = np.setdiff1d(np.arange(len(actions)), test)
+    test, train, what = split(states, actions, rewards, names, kind, rng)
     torch.manual_seed(seed)
-    net = build_network(network, states.shape[1], channels)
+    net = build_network(network, states.shape[1], ROBOT_TYPES[kind].spec.action_channels)
     optimizer = torch.optim.SGD(net.parameters(), lr=0.01, momentum=0.9, weight_decay=1e-4)  # the paper's
     scores, start = [], time.perf_counter()
 
@@ -125,24 +155,10 @@ def fit(states, actions, rewards, names, kind: str, network: str, steps: int, ev
         net.eval()
         with torch.no_grad():
             q = net(states[test])
-        predicted = q.flatten(1).gather(1, actions[test][:, None]).squeeze(1).numpy()
-        carry_map = float("nan")  # a pusher carries nothing: no carry structure to look for
-        if carries_kind:
-            floor = (states[test, overhead] == FLOOR).numpy()
-            carry_map = float(np.nanmedian([spearmanr(q[i, 0].numpy()[floor[i]],
-                                                      -states[j, distance].numpy()[floor[i]]).statistic
-                                            for i, j in enumerate(test)]))  # fmt: skip
         scores.append({"network": network, "step": step, "seconds": round(time.perf_counter() - start, 1),
-                       "held_out": len(test),
-                       "held_out_kind": what,
-                       "reward_correlation": correlation(predicted, rewards[test].numpy()),
-                       "carry_rank_correlation": carry_map,
-                       "action_percentile": action_percentile(q, actions[test])})  # fmt: skip
-        last = scores[-1]
-        carry = f", carry rank correlation {last['carry_rank_correlation']:.2f}" if carries_kind else ""
-        print(f"{network} step {step}: held-out {len(test)} {what}, corr(Q(s,a), r) "
-              f"{last['reward_correlation']:.2f}{carry}, action percentile {last['action_percentile']:.3f} "
-              f"({last['seconds']:.0f} s)", flush=True)  # fmt: skip
+                       "held_out": len(test), "held_out_kind": what,
+                       **held_out_scores(q, test, states, actions, rewards, names, kind)})  # fmt: skip
+        _report(scores[-1], kind)
 
     for step in range(1, steps + 1):
         net.train()
@@ -157,10 +173,34 @@ def fit(states, actions, rewards, names, kind: str, network: str, steps: int, ev
     return scores
 
 
+def score_policy(states, actions, rewards, names, kind: str, source: Path, seed: int = 0) -> dict:
+    """The held-out scores of a trained policy's Q-network (a snapshot or a kept-state folder) on this buffer: how a
+    run's network ranks the moves that paid in another run's buffer (or its own), without any fitting."""
+    import torch
+
+    from benchmarks.qmap_probe import load_source
+
+    test, _, what = split(states, actions, rewards, names, kind, np.random.default_rng(seed))  # a fit's held-out fifth
+    config, policy, step = load_source(source)
+    if kind not in policy.learners:
+        raise ValueError(f"{source} has no {kind} robots (it has {', '.join(policy.learners)})")
+    start = time.perf_counter()
+    q = torch.cat([policy.learners[kind].q_values(states[test[i : i + 64]]) for i in range(0, len(test), 64)])
+    score = {"network": config.network, "policy": str(source), "step": step,
+             "seconds": round(time.perf_counter() - start, 1), "held_out": len(test), "held_out_kind": what,
+             **held_out_scores(q, test, states, actions, rewards, names, kind)}  # fmt: skip
+    _report(score, kind)
+    return score
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.reward_fit", description=__doc__.splitlines()[0])
     parser.add_argument("source", type=Path, help="a run folder (its checkpoint.pt) or a checkpoint file")
-    parser.add_argument("--networks", nargs="+", default=["smooth", "smooth_ego"])
+    parser.add_argument("--networks", nargs="+", help="fresh networks to fit (default: smooth smooth_ego, none with "
+                        "--policies)")  # fmt: skip
+    parser.add_argument("--policies", nargs="+", type=Path, default=[],
+                        help="trained policies (snapshots, kept-state folders) to score on the held-out fifth, "
+                        "without fitting")  # fmt: skip
     parser.add_argument("--steps", type=bounded_int(1, 10**6), default=2400)
     parser.add_argument("--every", type=bounded_int(1, 10**6), default=600, help="score every this many steps")
     parser.add_argument("--json", type=Path)
@@ -171,6 +211,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from marl_agents.networks import NETWORKS
 
     torch.set_num_threads(1)
+    if args.networks is None:
+        args.networks = [] if args.policies else ["smooth", "smooth_ego"]
     unknown = [n for n in args.networks if n not in NETWORKS]
     if unknown:
         print(f"reward_fit: unknown network {unknown[0]!r} (known: {', '.join(sorted(NETWORKS))})", file=sys.stderr)
@@ -183,7 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         results = [s for n in args.networks for s in fit(*data, n, args.steps, args.every)]
-    except ValueError as exc:
+        results += [score_policy(*data, p) for p in args.policies]
+    except (CheckpointError, ValueError) as exc:
         print(f"reward_fit: {exc}", file=sys.stderr)
         return 2
     if args.json:

@@ -77,3 +77,31 @@ def test_the_action_percentile_is_the_share_of_the_states_q_values_below_the_tak
 def test_the_correlation_is_nan_where_a_side_is_constant():
     assert rf.correlation(np.array([1.0, 2.0, 3.0]), np.array([2.0, 4.0, 7.0])) == pytest.approx(0.9934, abs=1e-4)
     assert np.isnan(rf.correlation(np.array([1.0, 2.0]), np.array([1.0, 1.0])))
+
+
+def test_a_trained_policy_is_scored_on_the_fits_held_out_fifth_without_fitting(monkeypatch, capsys):
+    from types import SimpleNamespace
+
+    from benchmarks import qmap_probe
+
+    states, actions, rewards, names, kind = _buffer()
+    test, _, what = rf.split(states, actions, rewards, names, kind, np.random.default_rng(0))
+    seen = []
+
+    def q_values(batch):  # a map that peaks at each held-out state's taken target
+        seen.append(len(batch))
+        q = torch.zeros(len(batch), 2, 96, 96)
+        for i, j in enumerate(test[sum(seen) - len(batch) : sum(seen)]):
+            q.view(len(batch), -1)[i, actions[j]] = 1.0
+        return q
+
+    policy = SimpleNamespace(learners={"lifting": SimpleNamespace(q_values=q_values)})
+    monkeypatch.setattr(qmap_probe, "load_source", lambda path: (SimpleNamespace(network="smooth_ego"), policy, 7))
+    score = rf.score_policy(states, actions, rewards, names, kind, "run/policy.pt")
+    assert score["held_out"] == len(test) == 4 and score["held_out_kind"] == what == "carrying moves"
+    assert score["network"] == "smooth_ego" and score["step"] == 7 and score["policy"] == "run/policy.pt"
+    assert score["action_percentile"] == pytest.approx(1 - 1 / (2 * 96 * 96))  # every other value is below
+    assert "smooth_ego step 7: held-out 4 carrying moves" in capsys.readouterr().out
+    monkeypatch.setattr(qmap_probe, "load_source", lambda path: (None, SimpleNamespace(learners={"pushing": 0}), 0))
+    with pytest.raises(ValueError, match="has no lifting robots .it has pushing."):
+        rf.score_policy(states, actions, rewards, names, kind, "run/policy.pt")
