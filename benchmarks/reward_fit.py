@@ -82,6 +82,15 @@ def action_percentile(q, actions) -> float:
     return float(np.median((flat < taken).float().mean(1).numpy()))  # torch's median of an even count is the lower
 
 
+def channel_percentile(q, actions) -> float:
+    """``action_percentile`` within the taken action's own channel: where the map ranks the target, whatever the
+    channels' levels (a network may rank a lift or a rescue below every move and still know where they pay)."""
+    maps = q.flatten(2)  # (states, channels, pixels)
+    channel, pixel = actions // maps.shape[-1], actions % maps.shape[-1]
+    own = maps.gather(1, channel[:, None, None].expand(-1, 1, maps.shape[-1])).squeeze(1)  # (states, pixels)
+    return float(np.median((own < own.gather(1, pixel[:, None])).float().mean(1).numpy()))
+
+
 def correlation(a: np.ndarray, b: np.ndarray) -> float:
     """Pearson's r, nan where either side is constant (every held-out rescue earns the same reward)."""
     if np.ptp(a) == 0 or np.ptp(b) == 0:
@@ -124,7 +133,8 @@ def held_out_scores(q, test: np.ndarray, states, actions, rewards, names, kind: 
                                                   -states[j, distance].numpy()[floor[i]]).statistic
                                         for i, j in enumerate(test)]))  # fmt: skip
     return {"reward_correlation": correlation(predicted, rewards[test].numpy()), "carry_rank_correlation": carry_map,
-            "action_percentile": action_percentile(q, actions[test])}  # fmt: skip
+            "action_percentile": action_percentile(q, actions[test]),
+            "channel_percentile": channel_percentile(q, actions[test])}  # fmt: skip
 
 
 def _report(score: dict, kind: str) -> None:
@@ -132,7 +142,8 @@ def _report(score: dict, kind: str) -> None:
     carry = f", carry rank correlation {score['carry_rank_correlation']:.2f}" if carries_kind else ""
     print(f"{score['network']} step {score['step']}: held-out {score['held_out']} {score['held_out_kind']}, "
           f"corr(Q(s,a), r) {score['reward_correlation']:.2f}{carry}, action percentile "
-          f"{score['action_percentile']:.3f} ({score['seconds']:.0f} s)", flush=True)  # fmt: skip
+          f"{score['action_percentile']:.3f} (in its channel {score['channel_percentile']:.3f}) "
+          f"({score['seconds']:.0f} s)", flush=True)  # fmt: skip
 
 
 def fit(states, actions, rewards, names, kind: str, network: str, steps: int, every: int,

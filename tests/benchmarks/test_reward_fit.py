@@ -72,6 +72,9 @@ def test_the_action_percentile_is_the_share_of_the_states_q_values_below_the_tak
     # state 0 took its 9th smallest (8 below), state 1 its highest (channel 0's last pixel: 31 below)
     assert rf.action_percentile(q, torch.tensor([8, 15])) == pytest.approx((8 / 32 + 31 / 32) / 2)
     assert rf.action_percentile(q[:1], torch.tensor([31])) == pytest.approx(31 / 32)
+    # within its own channel: state 0's 9th value is its channel 0's (16 values) 9th, state 1's channel-0 top
+    assert rf.channel_percentile(q, torch.tensor([8, 15])) == pytest.approx((8 / 16 + 15 / 16) / 2)
+    assert rf.channel_percentile(q[:1], torch.tensor([16])) == 0.0  # channel 1's lowest, above all of channel 0
 
 
 def test_the_correlation_is_nan_where_a_side_is_constant():
@@ -101,6 +104,7 @@ def test_a_trained_policy_is_scored_on_the_fits_held_out_fifth_without_fitting(m
     assert score["held_out"] == len(test) == 4 and score["held_out_kind"] == what == "carrying moves"
     assert score["network"] == "smooth_ego" and score["step"] == 7 and score["policy"] == "run/policy.pt"
     assert score["action_percentile"] == pytest.approx(1 - 1 / (2 * 96 * 96))  # every other value is below
+    assert score["channel_percentile"] == pytest.approx(1 - 1 / (96 * 96))
     assert "smooth_ego step 7: held-out 4 carrying moves" in capsys.readouterr().out
     monkeypatch.setattr(qmap_probe, "load_source", lambda path: (None, SimpleNamespace(learners={"pushing": 0}), 0))
     with pytest.raises(ValueError, match="has no lifting robots .it has pushing."):
