@@ -21,7 +21,7 @@ the target network is effectively in eval mode, as in the reference.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 
 import torch
@@ -31,6 +31,10 @@ from torch import nn
 
 from marl_agents.errors import ConfigError
 from sim_env.registry import Registry
+
+# The agent map's place among the observation's channels (overhead, agents, ...: every task's scene channels begin
+# so; a test checks it against sim_env's tasks): where a lifting robot's carrying flag is painted.
+AGENT_MAP_CHANNEL = 1
 
 _TARGET_FLAG = "_is_target_statistics"
 
@@ -271,20 +275,33 @@ class SmoothEgoFCN(SmoothFCN):
     pixels of every input channel (the robot's footprint and what it holds) go through one linear layer to a
     per-channel scale and shift of the head's features (FiLM), the same for every pixel: the carrying flag can
     switch the whole Q-map at once. The layer starts at zero, so an untrained ``smooth_ego`` is ``smooth``.
+
+    ``own_channels`` picks the input channels whose central patch conditions the map (default: all of them, as
+    ``smooth_ego``); ``smooth_ego_agent`` reads the agent map alone, where the carrying flag is, and none of what
+    the other channels show beside the robot, which changes from decision to decision in every task (on rescue,
+    where nothing is carried, ``smooth_ego`` learns far later than ``smooth``: docs/reproduction.md).
     """
 
     PATCH = 16
 
-    def __init__(self, in_channels: int, out_channels: int, width: int = 16):
+    def __init__(self, in_channels: int, out_channels: int, width: int = 16,
+                 own_channels: Sequence[int] | None = None):  # fmt: skip
         super().__init__(in_channels, out_channels, width)
-        self.own_state = nn.Linear(in_channels * self.PATCH * self.PATCH, 2 * width)
+        if own_channels is not None and not all(0 <= c < in_channels for c in own_channels):
+            raise ConfigError(
+                f"own_channels {list(own_channels)} name channels outside the input's 0 to {in_channels - 1}"
+            )
+        self.own_channels = None if own_channels is None else list(own_channels)
+        conditioning = in_channels if own_channels is None else len(own_channels)
+        self.own_state = nn.Linear(conditioning * self.PATCH * self.PATCH, 2 * width)
         nn.init.zeros_(self.own_state.weight)
         nn.init.zeros_(self.own_state.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y0 = self.features(x)
         centre, half = x.shape[-1] // 2, self.PATCH // 2
-        patch = x[:, :, centre - half : centre + half, centre - half : centre + half].reshape(x.shape[0], -1)
+        own = x if self.own_channels is None else x[:, self.own_channels]
+        patch = own[:, :, centre - half : centre + half, centre - half : centre + half].reshape(x.shape[0], -1)
         scale, shift = self.own_state(patch).chunk(2, dim=1)
         y0 = y0 * (1 + scale[:, :, None, None]) + shift[:, :, None, None]
         return _up(self.out(y0), x.shape[-2:]).contiguous()
@@ -362,6 +379,8 @@ NETWORKS.register("fast", FastFCN)  # the CPU network
 NETWORKS.register("fast_fullview", partial(FastFCN, full_view=True))  # the CPU network that sees the whole map
 NETWORKS.register("smooth", SmoothFCN)  # whole-map view through 6 x 6, smooth Q-map
 NETWORKS.register("smooth_ego", SmoothEgoFCN)  # smooth, its Q-map conditioned on the robot's own state (FiLM)
+# the same, conditioned on the agent map's centre alone (the observation's second channel: DESIGN's channel order)
+NETWORKS.register("smooth_ego_agent", partial(SmoothEgoFCN, own_channels=(AGENT_MAP_CHANNEL,)))
 NETWORKS.register("trunk24", Trunk24FCN)  # the paper network's 24 x 24 trunk at width 24, dilated to the whole map
 NETWORKS.register("smooth_wide", partial(SmoothFCN, width=24))  # smooth at 1.5x the width
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline

@@ -75,7 +75,7 @@ def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
 
 def test_gradients_reach_every_layer_of_both_networks():
     rng = np.random.default_rng(3)
-    for name in ("fast", "fast_fullview", "smooth", "smooth_ego", "trunk24", "paper"):
+    for name in ("fast", "fast_fullview", "smooth", "smooth_ego", "smooth_ego_agent", "trunk24", "paper"):
         net = build_network(name, 3, 2)
         x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
         out = net(x)
@@ -101,7 +101,7 @@ def test_only_the_fast_network_sees_part_of_the_map():
     assert _receptive_field("fast_fullview") == (0, 95) == _receptive_field("paper")
 
 
-@pytest.mark.parametrize("name", ["smooth", "smooth_ego", "trunk24"])
+@pytest.mark.parametrize("name", ["smooth", "smooth_ego", "smooth_ego_agent", "trunk24"])
 def test_the_whole_view_networks_see_the_whole_map_and_their_own_footprint_from_the_corners(name):
     assert _receptive_field(name) == (0, 95)
     # The carrying flag is painted on the robot's own footprint at the map centre: a Q-value at the map's corners
@@ -141,7 +141,7 @@ def _block_pattern(name: str) -> float:
 def test_the_smooth_and_paper_q_maps_have_no_block_pattern_and_fast_ones_do():
     # Measured: fast 0.13, fast_fullview 0.36, smooth 0.00018, trunk24 0.00016, paper 0.00015.
     assert _block_pattern("smooth") < 0.005 and _block_pattern("paper") < 0.005 and _block_pattern("trunk24") < 0.005
-    assert _block_pattern("smooth_ego") < 0.005
+    assert _block_pattern("smooth_ego") < 0.005 and _block_pattern("smooth_ego_agent") < 0.005
     assert _block_pattern("fast") > 0.05 and _block_pattern("fast_fullview") > 0.05
 
 
@@ -240,3 +240,36 @@ def test_smooth_ego_starts_as_smooth_and_its_own_state_switches_the_whole_q_map(
     # corners move 0.09 to 0.68 (spread 2.2); smooth's, through its encoder alone, 0.0025 to 0.06 (spread 2.0).
     spread = ego(x)[:, 0].std().item()
     assert min(float(change[:, r, c].min()) for r, c in ((2, 2), (2, 93), (93, 2), (93, 93))) > 0.01 * spread
+
+
+def test_smooth_ego_agent_is_conditioned_on_the_agent_maps_centre_alone():
+    from marl_agents.networks import AGENT_MAP_CHANNEL
+    from sim_env.tasks.task import TASKS
+
+    assert {TASKS[name].scene_channel_names().index("agents") for name in TASKS} == {AGENT_MAP_CHANNEL}
+    torch.manual_seed(0)
+    smooth = build_network("smooth", 5, 2).eval()
+    torch.manual_seed(0)
+    net = build_network("smooth_ego_agent", 5, 2).eval()
+    assert net.own_state.in_features == 16 * 16  # one channel's central patch
+    x = torch.rand(2, 5, 96, 96)
+    assert torch.equal(net(x), smooth(x))  # it too starts as smooth
+    torch.nn.init.normal_(net.own_state.weight, std=0.01)
+    beside = x.clone()
+    beside[:, [0, 2, 3, 4], 40:56, 40:56] = 1.0  # every other channel's centre changes: the map does not
+    carrying = x.clone()
+    carrying[:, AGENT_MAP_CHANNEL, 44:52, 44:52] = 1.0
+    with torch.no_grad():
+        # the other channels reach the map through the encoder only: a corner moves far less than the flag moves it
+        through_encoder = (net(beside) - net(x)).abs()[:, 0, 2, 2].max()
+        through_film = (net(carrying) - net(x)).abs()[:, 0, 2, 2].min()
+        torch.nn.init.zeros_(net.own_state.weight)
+        assert torch.equal(net(beside) - net(x), smooth(beside) - smooth(x))  # with FiLM at zero: smooth's change
+    assert through_film > through_encoder
+
+
+def test_own_channels_outside_the_input_are_refused_by_name():
+    from marl_agents.networks import SmoothEgoFCN
+
+    with pytest.raises(ConfigError, match=r"own_channels \[5\] name channels outside the input's 0 to 4"):
+        SmoothEgoFCN(5, 2, own_channels=[5])

@@ -2,9 +2,10 @@
 
 The campaign's runs move between CPU models under portable numerics, and a row's seeds may come from different
 commits (benchmarks/campaign.sh): a change to the learner that keeps these digests keeps every number of a run. The
-digests were recorded at commit 9af5d03 (before the speed changes of docs/benchmarks.md, "One campaign run's cost")
-and checked equal at 70cc785: six double-DQN updates of each network on seeded synthetic transitions, in a child
-started under the pins.
+digests are those of commit 5630298, whose patch convolution (a 2 x 2 stride-2 convolution of the input) sums in
+another order than the rearranged copy and 1x1 convolution before it: 9af5d03 and older give the weight digests
+843d0ebd0f6f, d34cd0b21c55 and ed098173cd02 (docs/benchmarks.md, "One campaign run's cost"). Six double-DQN updates
+of each network on seeded synthetic transitions, in a child started under the pins.
 """
 
 from __future__ import annotations
