@@ -280,18 +280,24 @@ class SmoothEgoFCN(SmoothFCN):
     ``smooth_ego``); ``smooth_ego_agent`` reads the agent map alone, where the carrying flag is, and none of what
     the other channels show beside the robot, which changes from decision to decision in every task (on rescue,
     where nothing is carried, ``smooth_ego`` learns far later than ``smooth``: docs/reproduction.md).
+
+    ``own_scale`` multiplies the patch before the layer. The layer starts at zero and reads 256 pixels a channel,
+    most of them near 1 on the robot's own footprint, so one SGD step moves its output about as far as a step of
+    that many biases would: a gain the map's own weights do not have. ``smooth_ego_scaled`` divides the patch by its
+    side (16), which brings that gain to about one bias's.
     """
 
     PATCH = 16
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 16,
-                 own_channels: Sequence[int] | None = None):  # fmt: skip
+                 own_channels: Sequence[int] | None = None, own_scale: float = 1.0):  # fmt: skip
         super().__init__(in_channels, out_channels, width)
         if own_channels is not None and not all(0 <= c < in_channels for c in own_channels):
             raise ConfigError(
                 f"own_channels {list(own_channels)} name channels outside the input's 0 to {in_channels - 1}"
             )
         self.own_channels = None if own_channels is None else list(own_channels)
+        self.own_scale = float(own_scale)
         conditioning = in_channels if own_channels is None else len(own_channels)
         self.own_state = nn.Linear(conditioning * self.PATCH * self.PATCH, 2 * width)
         nn.init.zeros_(self.own_state.weight)
@@ -302,6 +308,8 @@ class SmoothEgoFCN(SmoothFCN):
         centre, half = x.shape[-1] // 2, self.PATCH // 2
         own = x if self.own_channels is None else x[:, self.own_channels]
         patch = own[:, :, centre - half : centre + half, centre - half : centre + half].reshape(x.shape[0], -1)
+        if self.own_scale != 1.0:
+            patch = patch * self.own_scale
         scale, shift = self.own_state(patch).chunk(2, dim=1)
         y0 = y0 * (1 + scale[:, :, None, None]) + shift[:, :, None, None]
         return _up(self.out(y0), x.shape[-2:]).contiguous()
@@ -381,6 +389,8 @@ NETWORKS.register("smooth", SmoothFCN)  # whole-map view through 6 x 6, smooth Q
 NETWORKS.register("smooth_ego", SmoothEgoFCN)  # smooth, its Q-map conditioned on the robot's own state (FiLM)
 # the same, conditioned on the agent map's centre alone (the observation's second channel: DESIGN's channel order)
 NETWORKS.register("smooth_ego_agent", partial(SmoothEgoFCN, own_channels=(AGENT_MAP_CHANNEL,)))
+# the same as smooth_ego, its conditioning's input scaled by 1/16 (the gain of one bias, not of 256)
+NETWORKS.register("smooth_ego_scaled", partial(SmoothEgoFCN, own_scale=1 / SmoothEgoFCN.PATCH))
 NETWORKS.register("trunk24", Trunk24FCN)  # the paper network's 24 x 24 trunk at width 24, dilated to the whole map
 NETWORKS.register("smooth_wide", partial(SmoothFCN, width=24))  # smooth at 1.5x the width
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline
