@@ -225,11 +225,17 @@ def test_an_unknown_optimizer_is_refused_naming_the_valid_ones():
         train_config("rescue_1-small_empty-base", optimizer="adamw")
 
 
+def _twins(first: str, second: str) -> tuple[torch.nn.Module, torch.nn.Module]:
+    """Two networks built from the same seed, in eval mode (the FiLM variants start equal to ``smooth``)."""
+    nets = []
+    for name in (first, second):
+        torch.manual_seed(0)
+        nets.append(build_network(name, 5, 2).eval())
+    return nets[0], nets[1]
+
+
 def test_smooth_ego_starts_as_smooth_and_its_own_state_switches_the_whole_q_map():
-    torch.manual_seed(0)
-    smooth = build_network("smooth", 5, 2).eval()
-    torch.manual_seed(0)
-    ego = build_network("smooth_ego", 5, 2).eval()
+    smooth, ego = _twins("smooth", "smooth_ego")
     x = torch.rand(2, 5, 96, 96)
     assert torch.equal(ego(x), smooth(x))  # the conditioning starts at zero: an untrained smooth_ego is smooth
     torch.nn.init.normal_(ego.own_state.weight, std=0.01)
@@ -248,10 +254,7 @@ def test_smooth_ego_agent_is_conditioned_on_the_agent_maps_centre_alone():
     from sim_env.tasks.task import TASKS
 
     assert {TASKS[name].scene_channel_names().index("agents") for name in TASKS} == {AGENT_MAP_CHANNEL}
-    torch.manual_seed(0)
-    smooth = build_network("smooth", 5, 2).eval()
-    torch.manual_seed(0)
-    net = build_network("smooth_ego_agent", 5, 2).eval()
+    smooth, net = _twins("smooth", "smooth_ego_agent")
     assert net.own_state.in_features == 16 * 16  # one channel's central patch
     x = torch.rand(2, 5, 96, 96)
     assert torch.equal(net(x), smooth(x))  # it too starts as smooth
@@ -277,10 +280,7 @@ def test_own_channels_outside_the_input_are_refused_by_name():
 
 
 def test_smooth_ego_scaled_is_smooth_ego_with_its_conditioning_input_divided_by_16():
-    torch.manual_seed(0)
-    ego = build_network("smooth_ego", 5, 2).eval()
-    torch.manual_seed(0)
-    scaled = build_network("smooth_ego_scaled", 5, 2).eval()
+    ego, scaled = _twins("smooth_ego", "smooth_ego_scaled")
     x = torch.rand(2, 5, 96, 96)
     assert torch.equal(scaled(x), ego(x))  # both start as smooth
     torch.nn.init.normal_(ego.own_state.weight, std=0.01)
