@@ -77,9 +77,7 @@ def load_buffer(checkpoint: Path, kind: str | None = None):
 
 def action_percentile(q, actions) -> float:
     """Median over states of the share of a state's Q-values (all action channels) below its taken action's."""
-    flat = q.flatten(1)
-    taken = flat.gather(1, actions[:, None])
-    return float(np.median((flat < taken).float().mean(1).numpy()))  # torch's median of an even count is the lower
+    return _median_share_below(q.flatten(1), actions)
 
 
 def channel_percentile(q, actions) -> float:
@@ -88,7 +86,13 @@ def channel_percentile(q, actions) -> float:
     maps = q.flatten(2)  # (states, channels, pixels)
     channel, pixel = actions // maps.shape[-1], actions % maps.shape[-1]
     own = maps.gather(1, channel[:, None, None].expand(-1, 1, maps.shape[-1])).squeeze(1)  # (states, pixels)
-    return float(np.median((own < own.gather(1, pixel[:, None])).float().mean(1).numpy()))
+    return _median_share_below(own, pixel)
+
+
+def _median_share_below(values, taken) -> float:
+    """Median over rows of ``values`` (states, n) of the share of a row below its entry at ``taken``."""
+    below = (values < values.gather(1, taken[:, None])).float().mean(1)
+    return float(np.median(below.numpy()))  # numpy's: torch's median of an even count is the lower middle value
 
 
 def correlation(a: np.ndarray, b: np.ndarray) -> float:
@@ -121,7 +125,7 @@ def split(states, actions, rewards, names, kind: str, rng: np.random.Generator) 
 
 
 def held_out_scores(q, test: np.ndarray, states, actions, rewards, names, kind: str) -> dict[str, float]:
-    """The three scores of Q-maps ``q`` (of ``states[test]``) on the held-out transitions ``test``."""
+    """The held-out scores of Q-maps ``q`` (of ``states[test]``) on the held-out transitions ``test``."""
     from scipy.stats import spearmanr
 
     predicted = q.flatten(1).gather(1, actions[test][:, None]).squeeze(1).numpy()
