@@ -284,7 +284,7 @@ class SmoothEgoFCN(SmoothFCN):
     ``own_scale`` multiplies the patch before the layer. The layer starts at zero and reads 256 pixels a channel,
     most of them near 1 on the robot's own footprint, so one SGD step moves its output about as far as a step of
     that many biases would: a gain the map's own weights do not have. ``smooth_ego_scaled`` divides the patch by its
-    side (16), which brings that gain to about one bias's.
+    side (16), which brings that gain to about one bias's; ``smooth_ego_quarter`` divides it by 4 (a gain of 16).
     """
 
     PATCH = 16
@@ -391,6 +391,8 @@ NETWORKS.register("smooth_ego", SmoothEgoFCN)  # smooth, its Q-map conditioned o
 NETWORKS.register("smooth_ego_agent", partial(SmoothEgoFCN, own_channels=(AGENT_MAP_CHANNEL,)))
 # the same as smooth_ego, its conditioning's input scaled by 1/16 (the gain of one bias, not of 256)
 NETWORKS.register("smooth_ego_scaled", partial(SmoothEgoFCN, own_scale=1 / SmoothEgoFCN.PATCH))
+# in between: its conditioning's input scaled by 1/4 (the gain of 16 biases)
+NETWORKS.register("smooth_ego_quarter", partial(SmoothEgoFCN, own_scale=1 / 4))
 NETWORKS.register("trunk24", Trunk24FCN)  # the paper network's 24 x 24 trunk at width 24, dilated to the whole map
 NETWORKS.register("smooth_wide", partial(SmoothFCN, width=24))  # smooth at 1.5x the width
 NETWORKS.register("fast_fullres", FullResolutionFCN)  # the first CPU network: the learner benchmark's baseline

@@ -75,8 +75,8 @@ def test_target_frozen_by_optimizer_steps_and_copied_every_interval():
 
 def test_gradients_reach_every_layer_of_both_networks():
     rng = np.random.default_rng(3)
-    for name in ("fast", "fast_fullview", "smooth", "smooth_ego", "smooth_ego_agent", "smooth_ego_scaled", "trunk24",
-                 "paper"):  # fmt: skip
+    for name in ("fast", "fast_fullview", "smooth", "smooth_ego", "smooth_ego_agent", "smooth_ego_scaled",
+                 "smooth_ego_quarter", "trunk24", "paper"):  # fmt: skip
         net = build_network(name, 3, 2)
         x = torch.as_tensor(rng.random((2, 3, 96, 96)), dtype=torch.float32)
         out = net(x)
@@ -102,7 +102,9 @@ def test_only_the_fast_network_sees_part_of_the_map():
     assert _receptive_field("fast_fullview") == (0, 95) == _receptive_field("paper")
 
 
-@pytest.mark.parametrize("name", ["smooth", "smooth_ego", "smooth_ego_agent", "smooth_ego_scaled", "trunk24"])
+@pytest.mark.parametrize(
+    "name", ["smooth", "smooth_ego", "smooth_ego_agent", "smooth_ego_scaled", "smooth_ego_quarter", "trunk24"]
+)
 def test_the_whole_view_networks_see_the_whole_map_and_their_own_footprint_from_the_corners(name):
     assert _receptive_field(name) == (0, 95)
     # The carrying flag is painted on the robot's own footprint at the map centre: a Q-value at the map's corners
@@ -279,23 +281,24 @@ def test_own_channels_outside_the_input_are_refused_by_name():
         SmoothEgoFCN(5, 2, own_channels=[5])
 
 
-def test_smooth_ego_scaled_is_smooth_ego_with_its_conditioning_input_divided_by_16():
-    ego, scaled = _twins("smooth_ego", "smooth_ego_scaled")
+@pytest.mark.parametrize("name, divisor", [("smooth_ego_scaled", 16), ("smooth_ego_quarter", 4)])
+def test_the_scaled_variants_are_smooth_ego_with_its_conditioning_input_divided(name, divisor):
+    ego, scaled = _twins("smooth_ego", name)
     x = torch.rand(2, 5, 96, 96)
     assert torch.equal(scaled(x), ego(x))  # both start as smooth
     torch.nn.init.normal_(ego.own_state.weight, std=0.01)
     with torch.no_grad():
-        scaled.own_state.weight.copy_(16 * ego.own_state.weight)  # 16 times the weights on a 16th of the input
+        scaled.own_state.weight.copy_(divisor * ego.own_state.weight)  # that many times the weights on a part
     torch.testing.assert_close(scaled(x), ego(x))
-    # one SGD step of the same loss moves the layer's output (the map's scale and shift) 256 times less
+    # one SGD step of the same loss moves the layer's output (the map's scale and shift) divisor squared times less
     moves = []
-    for name in ("smooth_ego", "smooth_ego_scaled"):
+    for network in ("smooth_ego", name):
         torch.manual_seed(0)
-        net = build_network(name, 5, 2)
+        net = build_network(network, 5, 2)
         patch = x[:, :, 40:56, 40:56].reshape(2, -1) * net.own_scale  # what the layer reads
         net(x)[:, 0].mean().backward()
         before = net.own_state(patch).detach()
         with torch.no_grad():
             net.own_state.weight -= 0.01 * net.own_state.weight.grad
             moves.append(float((net.own_state(patch) - before).abs().mean()))
-    assert moves[0] / moves[1] == pytest.approx(256, rel=1e-3)
+    assert moves[0] / moves[1] == pytest.approx(divisor**2, rel=1e-3)
