@@ -5,6 +5,7 @@ collisions; one that learns, rising objects. Each source is a run folder (its ``
 folder (its ``kept_state.pt``, which carries the episode log: a run whose folder is gone is still readable).
 
     python -m benchmarks.training_windows RUN_OR_KEPT ... [--window 4000] [--plot windows.png] [--json windows.json]
+        [--side-by-side]
 
 An episode counts in the window in which it ended (its ``step``: the run's decision count then), so a window holds
 whole episodes; a window with no finished episode is left out, and the last one is marked partial when the run has
@@ -96,6 +97,26 @@ def table(name: str, ws: Sequence[Window]) -> str:
     return "\n".join(lines)
 
 
+def _cell(w: Window | None) -> str:
+    if w is None:
+        return ""
+    return f"{w.objects_per_1000:.2f} ({w.collisions_per_decision:.3f})" + ("*" if w.partial else "")
+
+
+def side_by_side(runs: dict[str, list[Window]]) -> str:
+    """One table of every run: a row per window, a column per run, each cell the window's objects per 1000
+    decisions and (in brackets) robot collisions per decision; blank where that run has no episode ending in the
+    window, and marked ``*`` where its window is partial."""
+    names = short_names(list(runs))
+    by_start = [{w.start: w for w in ws} for ws in runs.values()]
+    spans = {w.start: w for ws in runs.values() for w in ws}  # every window width is the same: one --window
+    lines = ["| decisions | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for start in sorted(spans):
+        cells = [_cell(windows_of_run.get(start)) for windows_of_run in by_start]
+        lines.append(f"| {_span(spans[start])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def short_names(sources: Sequence[str]) -> list[str]:
     """Each source's path without the leading folders every source shares (the last three parts for one source):
     ``.../lifting_4-small_empty-ours/smooth_ego/seed_0`` and ``...-base/...`` read as what tells them apart."""
@@ -136,6 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--window", type=bounded_int(1, 10**7), default=4000, help="decisions per window")
     parser.add_argument("--plot", type=Path, help="write a PNG of both measures against the decisions")
     parser.add_argument("--json", type=Path, help="write every window as JSON")
+    parser.add_argument("--side-by-side", action="store_true",
+                        help="print one table of all runs (a column each) instead of a table per run")  # fmt: skip
     args = parser.parse_args(argv)
     runs = {}
     for source in args.sources:
@@ -145,7 +168,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"training_windows: {exc}", file=sys.stderr)
             return 2
         runs[str(source)] = windows(rows, args.window)
-        print(table(str(source), runs[str(source)]) + "\n")
+        if not args.side_by_side:
+            print(table(str(source), runs[str(source)]) + "\n")
+    if args.side_by_side:
+        legend = "objects per 1000 decisions, robot collisions per decision in brackets; * a partial window"
+        print(f"{side_by_side(runs)}\n\n({legend})")
     if args.plot:
         plot(runs, args.plot)
     if args.json:

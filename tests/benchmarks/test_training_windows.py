@@ -58,3 +58,15 @@ def test_the_plot_names_each_run_by_what_tells_it_from_the_others():
     assert tw.short_names(["a/b/c/d/e"]) == ["c/d/e"]
     assert tw.short_names(["a/x/seed_0", "a/x/seed_1"]) == ["seed_0", "seed_1"]
     assert tw.short_names(["a/x", "a/x"]) == ["x", "x"]  # never empty, even for the same folder twice
+
+
+def test_side_by_side_puts_each_run_in_a_column_and_leaves_a_missing_window_blank(tmp_path, capsys):
+    early = _log(tmp_path / "seed_0", [(499, 1, 500, 5), (999, 3, 500, 0)])
+    late = _log(tmp_path / "seed_1", [(999, 2, 1000, 10), (1200, 4, 200, 0)])
+    assert tw.main([str(early), str(late), "--window", "500", "--side-by-side"]) == 0
+    out = capsys.readouterr().out
+    assert "| decisions | seed_0 | seed_1 |" in out
+    assert "| 0-500 | 2.00 (0.010) |  |" in out  # seed_1 ended no episode before 500
+    assert "| 500-1000 | 6.00 (0.000) | 2.00 (0.010) |" in out
+    assert "| 1000-1500 |  | 20.00 (0.000)* |" in out  # seed_1 stopped at 1200
+    assert "| 0-500 | 1 |" not in out  # no per-run tables
