@@ -52,8 +52,10 @@ class TrainConfig:
     """A paper experiment name (``sim_env.experiments()``), e.g. rescue_1-small_empty-base."""
     network: str = "paper"
     """Q-network (``marl_agents.networks.NETWORKS``): paper (the ResNet-18 FCN, for GPUs), fast (for CPUs),
-    fast_fullview (fast seeing the whole map), smooth (a whole-map view through 6 x 6 and a smooth Q-map), trunk24
-    (the paper's 24 x 24 trunk at width 24) or fast_fullres (the first CPU network)."""
+    fast_fullview (fast seeing the whole map), smooth (a whole-map view through 6 x 6 and a smooth Q-map),
+    smooth_ego (smooth conditioned on the robot's own state) and its variants smooth_ego_agent, smooth_ego_quarter
+    and smooth_ego_scaled, smooth_wide, trunk24 (the paper's 24 x 24 trunk at width 24) or fast_fullres (the first
+    CPU network); docs/learner.md compares them."""
     total_decisions: int = 160_000
     """The budget in team decisions (env steps), after the warm-up; the paper's per experiment by default."""
     warmup_decisions: int = 4_000
