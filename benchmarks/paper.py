@@ -4,17 +4,19 @@
     python -m benchmarks.paper --experiments lifting_4-small_divider-ours lifting_4-small_divider-base --seeds 5
     python -m benchmarks.paper --preset rescue --seeds 5 network=fast --backend ray --address auto
 
-Presets are the experiments of the paper's tables: ``foraging`` (Table I), ``rescue`` (Table II), ``comparisons``
-(Table III). Each (experiment, seed) trains in ``<runs-root>/<experiment>/<network>/seed_<s>`` (a finished run is
-skipped, an interrupted one resumed from its checkpoint), is evaluated with the paper's protocol (20 seeded test
-episodes), and its result is written to ``<results>/<experiment>/<network>/seed_<s>.json``: the config, the commit,
-the device, the wall time and the evaluation. Runs of different networks keep folders and results of their own.
+Without ``network=``, runs that train on a CPU use the suite's CPU network (``CPU_NETWORK``), and runs on a GPU the
+paper's. Presets are the experiments of the paper's tables: ``foraging`` (Table I), ``rescue`` (Table II),
+``comparisons`` (Table III). Each (experiment, seed) trains in ``<runs-root>/<experiment>/<network>/seed_<s>`` (a
+finished run is skipped, an interrupted one resumed from its checkpoint), is evaluated with the paper's protocol (20
+seeded test episodes), and its result is written to ``<results>/<experiment>/<network>/seed_<s>.json``: the config, the
+commit, the device, the wall time and the evaluation. Runs of different networks keep folders and results of their own.
 ``python -m benchmarks.tables`` turns those files into the paper's tables. ``--backend ray`` runs each (experiment,
 seed) as a Ray task (``benchmarks.ray_sweep``).
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -28,6 +30,9 @@ from sim_env.cli import CommandParser, bounded_int, refuse
 from sim_env.errors import did_you_mean
 
 PRESETS = {"foraging": "I", "rescue": "II", "comparisons": "III"}
+CPU_NETWORK = "smooth_ego_scaled"
+"""The suite's network for runs that train on a CPU, for every team, where no ``network=`` is given: the paper's
+network takes about a day a run on two CPU cores. Chosen on the probes of docs/reproduction.md."""
 DEFAULT_RUNS = Path("runs/paper")
 DEFAULT_RESULTS = Path("benchmarks/results/paper")
 
@@ -35,6 +40,21 @@ DEFAULT_RESULTS = Path("benchmarks/results/paper")
 def preset_experiments(preset: str) -> list[str]:
     spec = TABLES[PRESETS[preset]]
     return [f"{team}-{layout}-{variant}" for (team, layout) in spec["cells"] for variant in spec["variants"]]
+
+
+def suite_overrides(overrides: dict, cuda: bool, backend: str = "local") -> tuple[dict, str | None]:
+    """``overrides`` with ``network=CPU_NETWORK`` added where no network is named and the runs train on a CPU
+    (``device=cpu``, or ``auto`` on a machine without CUDA), and the line that says so (None where nothing was added).
+    With ``backend="ray"`` only ``device=cpu`` counts: the cluster's workers, not this machine, decide where
+    ``auto`` trains."""
+    if "network" in overrides:
+        return overrides, None
+    device = overrides.get("device", "auto")
+    on_cpu = device == "cpu" or (device == "auto" and not cuda and backend == "local")
+    if not on_cpu:
+        return overrides, None
+    note = f"these runs train on a CPU: network={CPU_NETWORK}, the suite's CPU network (network=paper for the paper's)"
+    return {**overrides, "network": CPU_NETWORK}, note
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -79,7 +99,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         return refuse(parser.prog, exc)
     try:
-        overrides = parse_overrides(args.overrides)
+        import torch
+
+        overrides, note = suite_overrides(parse_overrides(args.overrides), torch.cuda.is_available(), args.backend)
+        if note:
+            print(f"{parser.prog}: {note}", file=sys.stderr)
         for experiment in experiments:
             train_config(experiment, **overrides)  # check every config before the first long run
         jobs = [(experiment, seed) for experiment in experiments for seed in range(args.seeds)]

@@ -69,3 +69,31 @@ def test_a_result_or_run_of_another_method_is_refused_not_reported_as_done(tmp_p
     capsys.readouterr()
     assert paper.main(args) == 2
     assert "records a config this code cannot read" in capsys.readouterr().err
+
+
+def test_runs_on_a_cpu_without_a_named_network_train_the_suites_cpu_network():
+    from benchmarks.paper import CPU_NETWORK, suite_overrides
+    from marl_agents.networks import NETWORKS
+
+    assert CPU_NETWORK in NETWORKS
+    assert suite_overrides({}, cuda=False)[0] == {"network": CPU_NETWORK}
+    assert CPU_NETWORK in suite_overrides({}, cuda=False)[1]
+    assert suite_overrides({"device": "cpu"}, cuda=True)[0] == {"device": "cpu", "network": CPU_NETWORK}
+    for overrides, cuda in (({}, True), ({"network": "paper"}, False), ({"network": "fast", "device": "cpu"}, True),
+                            ({"device": "cuda"}, False)):  # fmt: skip
+        assert suite_overrides(overrides, cuda) == (overrides, None)  # a GPU's runs, or a network named
+    # on a Ray cluster the workers decide where "auto" trains: only device=cpu picks the CPU network
+    assert suite_overrides({}, cuda=False, backend="ray") == ({}, None)
+    assert suite_overrides({"device": "cpu"}, cuda=False, backend="ray")[0]["network"] == CPU_NETWORK
+
+
+def test_the_suite_trains_its_cpu_network_when_none_is_named(tmp_path, capsys, monkeypatch):
+    from benchmarks import paper
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    results = tmp_path / "results"
+    assert paper.main(["--experiments", "rescue_1-small_empty-base", "--episodes", "1", "--runs-root",
+                       str(tmp_path / "runs"), "--results", str(results), "total_decisions=4", "warmup_decisions=2",
+                       "batch_size=2", "buffer_size=8", "env.max_cycles=5"]) == 0  # fmt: skip
+    assert f"network={paper.CPU_NETWORK}, the suite's CPU network" in capsys.readouterr().err
+    assert (results / "rescue_1-small_empty-base" / paper.CPU_NETWORK / "seed_0.json").is_file()

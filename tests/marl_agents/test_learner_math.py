@@ -144,7 +144,8 @@ def _block_pattern(name: str) -> float:
 def test_the_smooth_and_paper_q_maps_have_no_block_pattern_and_fast_ones_do():
     # Measured: fast 0.13, fast_fullview 0.36, smooth 0.00018, trunk24 0.00016, paper 0.00015.
     assert _block_pattern("smooth") < 0.005 and _block_pattern("paper") < 0.005 and _block_pattern("trunk24") < 0.005
-    assert _block_pattern("smooth_ego") < 0.005 and _block_pattern("smooth_ego_agent") < 0.005
+    for name in ("smooth_ego", "smooth_ego_agent", "smooth_ego_quarter", "smooth_ego_scaled"):
+        assert _block_pattern(name) < 0.005, name
     assert _block_pattern("fast") > 0.05 and _block_pattern("fast_fullview") > 0.05
 
 
