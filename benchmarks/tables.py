@@ -209,11 +209,19 @@ def _finite(p: float) -> float | None:
     return float(p) if math.isfinite(p) else None
 
 
+# The rank test's null distribution: every split of the pooled runs into the two sides (exact up to this many
+# splits: 9 runs a side; a seeded Monte Carlo sample of this size beyond). scipy's default takes the normal
+# approximation as soon as two values tie, which with a table's 2 to 5 runs a side gives p-values below the smallest
+# the exact test can reach (0.077 for 3 runs against 3, where no split is more extreme than 2 of the 20).
+RANK_TEST_SPLITS = 99_999
+
+
 def significance(ours: Sequence[float], base: Sequence[float]) -> Significance:
     """Welch's t-test and the Mann-Whitney U test (both two-sided) of the per-run values ``ours`` against ``base``.
 
-    Not defined (None): both tests with fewer than 2 values on a side; Welch's when both samples are constant (its
-    standard error is 0); the rank test's when every value of both samples is the same (no ranks to compare).
+    The rank test is the permutation test of U (exact for up to 9 runs a side), ties included. Not defined (None):
+    both tests with fewer than 2 values on a side; Welch's when both samples are constant (its standard error is 0);
+    the rank test's when every value of both samples is the same (no ranks to compare).
     """
     a, b = np.asarray(ours, dtype=float), np.asarray(base, dtype=float)
     if len(a) < 2 or len(b) < 2:
@@ -226,7 +234,8 @@ def significance(ours: Sequence[float], base: Sequence[float]) -> Significance:
         if np.ptp(a) > 0 or np.ptp(b) > 0:
             welch = _finite(stats.ttest_ind(a, b, equal_var=False).pvalue)
         if np.ptp(np.concatenate([a, b])) > 0:
-            rank = _finite(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+            splits = stats.PermutationMethod(n_resamples=RANK_TEST_SPLITS, rng=np.random.default_rng(0))
+            rank = _finite(stats.mannwhitneyu(a, b, alternative="two-sided", method=splits).pvalue)
     return Significance(len(a), len(b), welch, rank)
 
 

@@ -97,16 +97,16 @@ def test_the_fixed_tick_column_defaults_per_table_and_the_option_overrides_it(re
 def test_ours_against_base_on_the_per_run_values_at_the_cutoff(results):
     row = tables.build_table("II", tables.load_results(results))["rows"][0]
     # At the 3000-tick cutoff: ours 10 and 10, base 4 and 6. Welch: t = 5 / sqrt(0 / 2 + 2 / 2) = 5 with
-    # (2 / 2) ** 2 / ((2 / 2) ** 2 / 1) = 1 degree of freedom (a Cauchy law), so p = 1 - 2 atan(5) / pi. Rank test
-    # (the tie makes it the normal approximation): U = 4, mean 2, variance 4 / 12 * (5 - 6 / 12) = 1.5, continuity
-    # correction 0.5, so z = 1.5 / sqrt(1.5) and p = erfc(z / sqrt(2)).
+    # (2 / 2) ** 2 / ((2 / 2) ** 2 / 1) = 1 degree of freedom (a Cauchy law), so p = 1 - 2 atan(5) / pi. Rank test,
+    # tie and all: U = 4, the largest of the C(4, 2) = 6 splits of the four runs into two pairs, so p = 2 / 6 (the
+    # normal approximation would say 0.221, less than any split of 2 against 2 can give).
     test = row["significance"]
     assert (test.n_ours, test.n_base) == (2, 2)
     assert test.welch_p == pytest.approx(1 - 2 * math.atan(5) / math.pi)
-    assert test.rank_p == pytest.approx(math.erfc(math.sqrt(1.5) / math.sqrt(2)))
+    assert test.rank_p == pytest.approx(2 / 6)
     line = next(line for line in tables.to_markdown(tables.build_table("II", tables.load_results(results)))
                 .splitlines() if line.startswith("| rescue_4 | small_empty |"))  # fmt: skip
-    assert "| 2, 2 | 0.126 | 0.221 |" in line
+    assert "| 2, 2 | 0.126 | 0.333 |" in line
     assert tables.build_table("II", {})["rows"][0]["significance"] is None
 
 
@@ -185,6 +185,12 @@ def test_significance_of_clearly_different_samples():
     assert test.welch_p < 0.05 and test.rank_p < 0.05
     assert test.rank_p == pytest.approx(2 / math.comb(10, 5))  # exact: the most extreme of C(10, 5) rankings, x2
     assert tables.significance([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]) == tables.Significance(3, 3, 1.0, 1.0)
+    # Ties within a side (two runs at 9.65, as Table I's lifting row had) keep the test exact: every ours run above
+    # every base run is 2 of the 20 splits, not the 0.077 of scipy's normal approximation for tied samples.
+    tied = tables.significance([9.65, 9.30, 9.65], [7.90, 8.85, 7.85])
+    assert tied.rank_p == pytest.approx(2 / 20)
+    # A tie across the sides: U = 8.5 of 9; the splits with U >= 8.5 are 2 of 20 (the 9.30s swap), x2.
+    assert tables.significance([9.65, 9.30, 9.70], [7.90, 9.30, 7.85]).rank_p == pytest.approx(4 / 20)
     with pytest.raises(dataclasses.FrozenInstanceError):
         test.welch_p = 0.5
 
@@ -197,10 +203,10 @@ def test_significance_is_not_applicable_where_the_tests_are_not_defined():
         assert tables.significance([10.0], [1.0, 2.0, 3.0]) == tables.Significance(1, 3, None, None)
         assert tables.significance([], []) == tables.Significance(0, 0, None, None)
         # Both constant but different: Welch's standard error is 0 (not defined), the ranks still differ: U = 9,
-        # mean 4.5, variance 9 / 12 * (7 - 48 / 30) = 4.05, continuity correction 0.5.
+        # the most extreme of the C(6, 3) = 20 splits, on either side.
         apart = tables.significance([10.0] * 3, [8.0] * 3)
         assert apart.welch_p is None
-        assert apart.rank_p == pytest.approx(math.erfc(4 / math.sqrt(4.05) / math.sqrt(2)))
+        assert apart.rank_p == pytest.approx(2 / 20)
         # One constant sample: both tests are defined (scipy warns of precision loss all the same).
         one = tables.significance([10.0, 10.0], [8.0, 9.0])
         assert one.welch_p is not None and one.rank_p is not None
